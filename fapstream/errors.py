@@ -1,0 +1,35 @@
+"""Error types: every user-facing failure is one of these, with a message that names where and what."""
+
+from __future__ import annotations
+
+import os
+
+
+class FapstreamError(Exception):
+    """Base class of every error fapstream raises on purpose (bad input, bad config, missing backend)."""
+
+
+class FapFormatError(FapstreamError, ValueError):
+    """A .fap file could not be read: names the file, the line, what was found and what was expected."""
+
+    def __init__(self, path: str | os.PathLike | None, line: int | None, found: str, expected: str):
+        self.path = None if path is None else os.fspath(path)
+        self.line = line
+        self.found = found
+        self.expected = expected
+        where = self.path or "<stream>"
+        if line is not None:
+            where = f"{where}:{line}"
+        super().__init__(f"{where}: expected {expected}, found {found}")
+
+
+class BankError(FapstreamError, ValueError):
+    """An expression bank, rig or mesh set is unusable (wrong shapes, missing FPs, bad file)."""
+
+
+class ConfigError(FapstreamError, ValueError):
+    """A configuration value is wrong: the message names the field (YAML path and line where known)."""
+
+
+class RenderError(FapstreamError, RuntimeError):
+    """Rendering or encoding failed (no GL platform, no codec, unwritable output)."""
