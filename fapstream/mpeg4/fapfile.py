@@ -124,6 +124,7 @@ class FapReader:
             self.path = name or getattr(source, "name", None) or "<stream>"
             self._fh = source
             self._own = False
+        self._lines = iter(self._fh)  # one iterator: a generator source must not restart per line
         self.strict = strict
         self.warnings: list[str] = []
         self._warned: set[str] = set()
@@ -161,7 +162,7 @@ class FapReader:
 
     def _next_line(self) -> list[str] | None:
         """Tokens of the next line that is neither blank nor a comment, or None at end of file."""
-        for raw in self._fh:
+        for raw in self._lines:
             self._lineno += 1
             tokens = raw.split()
             if not tokens or tokens[0].startswith("#"):
