@@ -65,11 +65,11 @@ def fapu_from_points(points: Mapping[str, np.ndarray]) -> Fapu:
     if "3.2" in P and "3.4" in P:
         irisd.append(P["3.2"][1] - P["3.4"][1])
     values = Fapu(
-        ES0=P["3.5"][0] - P["3.6"][0],
+        ES0=float(P["3.5"][0] - P["3.6"][0]),
         IRISD0=float(np.mean(irisd)),
-        ENS0=P["3.5"][1] - P["9.15"][1],
-        MNS0=P["9.15"][1] - P["2.2"][1],
-        MW0=P["8.3"][0] - P["8.4"][0],
+        ENS0=float(P["3.5"][1] - P["9.15"][1]),
+        MNS0=float(P["9.15"][1] - P["2.2"][1]),
+        MW0=float(P["8.3"][0] - P["8.4"][0]),
     )
     for k, v in values.as_dict().items():
         if not np.isfinite(v) or v <= 0:

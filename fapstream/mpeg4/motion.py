@@ -55,6 +55,12 @@ class FrameTargets:
     tongue_roll: float  # radians (FAP 47)
     viseme: Viseme | None = None
     expression: Expression | None = None
+    sent: np.ndarray | None = None  # (P, 3) bool: components whose FAP this very frame transmits
+
+    @property
+    def has_high_level(self) -> bool:
+        """True when the frame selects visemes or expressions (FAP 1/2) that are not neutral."""
+        return not _no_high_level(self.viseme, self.expression)
 
     @property
     def is_neutral(self) -> bool:
@@ -130,9 +136,11 @@ class FapToMotion:
         P = len(self.fp_ids)
         disp = np.zeros((P, 3))
         cmask = np.zeros((P, 3), bool)
+        sent = np.zeros((P, 3), bool)
         if self._lin.size:
             disp[self._lin_p, self._lin_axis] = values[self._lin] * self._lin_scale
             cmask[self._lin_p, self._lin_axis] = constrained[self._lin]
+            sent[self._lin_p, self._lin_axis] = mask[self._lin]
         disp[~cmask] = 0.0
 
         head = np.array([rot_values[n - 1] for n in HEAD_FAPS]) * AU_RAD
@@ -146,7 +154,7 @@ class FapToMotion:
             expression = expression if mask[1] else self._held_expression
             self._held_viseme, self._held_expression = viseme, expression
         return FrameTargets(frame.number, self.fp_ids, disp, cmask, head, eyes, pupil, tongue_roll,
-                            viseme, expression)
+                            viseme, expression, sent)
 
 
 def stream_fap_set(frames: Iterable[FapFrame]) -> set[int]:

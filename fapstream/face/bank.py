@@ -1,0 +1,287 @@
+"""The expression bank: neutral + K key expressions with one topology, an FP map, FAPU and the four
+solving regions: everything a solve and a render need, in one versioned ``.npz`` file.
+
+A bank entry is a displacement from the neutral face. A solution is a weight vector over the K
+entries (one per region, blended by the soft region weights); the mesh is formed only when needed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..atomic import atomic_path
+from ..errors import BankError
+from ..mpeg4.fapu import Fapu, fapu_from_points
+from .recipes import RIG, Recipes, check_resolvable, load_recipes, resolve
+from .regions import REGION_NAMES, region_weights
+from .rig import Rig
+
+FORMAT = "fapstream-bank"
+FORMAT_VERSION = 1
+
+
+@dataclass
+class Bank:
+    """An expression bank. V vertices, T triangles, K entries, P feature points, R regions."""
+
+    name: str
+    neutral: np.ndarray  # (V, 3) float64, model units
+    faces: np.ndarray  # (T, 3) int32
+    labels: tuple[str, ...]  # (K,)
+    disp: np.ndarray  # (K, V, 3) float32: entry displacements from neutral, model units
+    fp_ids: tuple[str, ...]  # (P,)
+    fp_vertex: np.ndarray  # (P,) int64: vertex of each FP
+    fapu: Fapu
+    regions: np.ndarray  # (V, R) float32, rows sum to 1
+    region_names: tuple[str, ...] = REGION_NAMES
+    face_part: np.ndarray | None = None  # (T,) int16 index into part_names
+    part_names: tuple[str, ...] = ("skin",)
+    eye_vertices: dict[str, np.ndarray] = field(default_factory=dict)  # "L"/"R" -> vertex indices
+    eye_centres: dict[str, np.ndarray] = field(default_factory=dict)  # "L"/"R" -> (3,)
+    pivot: np.ndarray | None = None  # (3,) head rotation centre
+    skin_vertices: np.ndarray | None = None  # vertex indices where errors are measured
+    select: dict[str, np.ndarray] = field(default_factory=dict)  # "expression:1".."viseme:14" -> (K,) weights
+    recipes: dict[str, dict[str, float]] = field(default_factory=dict)  # label -> {rig target: weight}
+    units: str = "cm"
+    meta: dict = field(default_factory=dict)
+
+    # -- sizes and derived arrays -------------------------------------------------------------------
+    @property
+    def K(self) -> int:
+        """Number of bank entries."""
+        return len(self.labels)
+
+    @property
+    def V(self) -> int:
+        """Number of vertices."""
+        return int(self.neutral.shape[0])
+
+    @property
+    def P(self) -> int:
+        """Number of feature points."""
+        return len(self.fp_ids)
+
+    @property
+    def fp_disp(self) -> np.ndarray:
+        """(K, P, 3) float64: each entry's FP displacements (the rows every solver fits)."""
+        cached = self.__dict__.get("_fp_disp")
+        if cached is None:
+            cached = self.disp[:, self.fp_vertex].astype(np.float64)
+            self.__dict__["_fp_disp"] = cached
+        return cached
+
+    @property
+    def fp_neutral(self) -> np.ndarray:
+        """(P, 3) neutral FP positions."""
+        return self.neutral[self.fp_vertex]
+
+    @property
+    def fp_regions(self) -> np.ndarray:
+        """(P, R) region weights at the FPs."""
+        return self.regions[self.fp_vertex].astype(np.float64)
+
+    def fp_index(self, pid: str) -> int:
+        """Row of an FP id in the FP arrays."""
+        try:
+            return self.fp_ids.index(pid)
+        except ValueError:
+            raise KeyError(f"bank {self.name!r} has no feature point {pid}") from None
+
+    def label_index(self, label: str) -> int:
+        """Index of a bank entry by label."""
+        try:
+            return self.labels.index(label)
+        except ValueError:
+            raise KeyError(f"bank {self.name!r} has no entry {label!r}") from None
+
+    # -- meshes -------------------------------------------------------------------------------------
+    def displacement(self, weights: np.ndarray) -> np.ndarray:
+        """(V, 3) float64 displacement of a solution: weights (K,) or (1, K) for the whole face, (R, K) per region."""
+        w = np.asarray(weights, np.float64)
+        flat = self.disp.reshape(self.K, -1)
+        if w.ndim == 2 and w.shape[0] == 1:
+            w = w[0]
+        if w.ndim == 1:
+            return (w @ flat).reshape(self.V, 3)
+        per_region = (w @ flat).reshape(len(w), self.V, 3)  # (R, V, 3)
+        return np.einsum("vr,rvc->vc", self.regions, per_region)
+
+    def positions(self, weights: np.ndarray) -> np.ndarray:
+        """(V, 3) vertex positions of a solution (see :meth:`displacement`)."""
+        return self.neutral + self.displacement(weights)
+
+    # -- file ---------------------------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the bank as one versioned .npz (atomically)."""
+        arrays = {
+            "format": np.array(FORMAT), "format_version": np.array(FORMAT_VERSION),
+            "name": np.array(self.name), "units": np.array(self.units),
+            "neutral": self.neutral.astype(np.float64), "faces": self.faces.astype(np.int32),
+            "labels": np.array(self.labels, dtype=str), "disp": self.disp.astype(np.float32),
+            "fp_ids": np.array(self.fp_ids, dtype=str), "fp_vertex": self.fp_vertex.astype(np.int64),
+            "fapu": np.array([self.fapu.ES0, self.fapu.IRISD0, self.fapu.ENS0, self.fapu.MNS0, self.fapu.MW0]),
+            "regions": self.regions.astype(np.float32), "region_names": np.array(self.region_names, dtype=str),
+            "face_part": (np.zeros(len(self.faces), np.int16) if self.face_part is None else self.face_part).astype(np.int16),
+            "part_names": np.array(self.part_names, dtype=str),
+            "pivot": np.full(3, np.nan) if self.pivot is None else np.asarray(self.pivot, float),
+            "skin_vertices": np.arange(self.V) if self.skin_vertices is None else np.asarray(self.skin_vertices, np.int64),
+            "select_keys": np.array(list(self.select), dtype=str),
+            "select_weights": np.array([self.select[k] for k in self.select], np.float64).reshape(len(self.select), self.K),
+            "json": np.array(json.dumps({"recipes": self.recipes, "meta": self.meta})),
+        }
+        for side in ("L", "R"):
+            if side in self.eye_vertices:
+                arrays[f"eye_vertices_{side}"] = np.asarray(self.eye_vertices[side], np.int64)
+                arrays[f"eye_centre_{side}"] = np.asarray(self.eye_centres[side], float)
+        target = os.fspath(path)
+        if not target.endswith(".npz"):
+            raise BankError(f"{target}: a bank file must end in .npz")
+        with atomic_path(target) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Bank":
+        """Read a bank file, checking its format, version and array shapes."""
+        path = os.fspath(path)
+        try:
+            z = np.load(path, allow_pickle=False)
+        except FileNotFoundError:
+            raise BankError(f"{path}: no such bank file") from None
+        except Exception as e:
+            raise BankError(f"{path}: not a readable bank file ({e})") from None
+        with z:
+            if "format" not in z or str(z["format"]) != FORMAT:
+                raise BankError(f"{path}: not a fapstream bank (no '{FORMAT}' marker)")
+            version = int(z["format_version"])
+            if version != FORMAT_VERSION:
+                raise BankError(f"{path}: bank format version {version}; this fapstream reads version "
+                                f"{FORMAT_VERSION} (rebuild it with `fapplay bank build`)")
+            extra = json.loads(str(z["json"]))
+            eyes = {s: z[f"eye_vertices_{s}"] for s in ("L", "R") if f"eye_vertices_{s}" in z}
+            centres = {s: z[f"eye_centre_{s}"] for s in eyes}
+            pivot = z["pivot"]
+            keys = [str(k) for k in z["select_keys"]]
+            bank = cls(
+                name=str(z["name"]), neutral=z["neutral"], faces=z["faces"],
+                labels=tuple(str(x) for x in z["labels"]), disp=z["disp"],
+                fp_ids=tuple(str(x) for x in z["fp_ids"]), fp_vertex=z["fp_vertex"],
+                fapu=Fapu(*(float(x) for x in z["fapu"])), regions=z["regions"],
+                region_names=tuple(str(x) for x in z["region_names"]), face_part=z["face_part"],
+                part_names=tuple(str(x) for x in z["part_names"]), eye_vertices=eyes, eye_centres=centres,
+                pivot=None if np.isnan(pivot).any() else pivot, skin_vertices=z["skin_vertices"],
+                select={k: z["select_weights"][i] for i, k in enumerate(keys)},
+                recipes=extra.get("recipes", {}), units=str(z["units"]), meta=extra.get("meta", {}),
+            )
+        return bank.check(path)
+
+    def check(self, where: str | None = None) -> "Bank":
+        """Validate shapes and values; raise BankError naming the problem."""
+        w = where or f"bank {self.name!r}"
+        V, K, P = self.V, self.K, self.P
+
+        def need(ok, msg):
+            if not ok:
+                raise BankError(f"{w}: {msg}")
+
+        need(self.neutral.shape == (V, 3) and V > 0, f"neutral must be (V, 3), got {self.neutral.shape}")
+        need(self.faces.ndim == 2 and self.faces.shape[1] == 3, f"faces must be (T, 3), got {self.faces.shape}")
+        need(self.faces.size == 0 or (self.faces.min() >= 0 and self.faces.max() < V), "face indices out of range")
+        need(self.disp.shape == (K, V, 3), f"disp must be (K, V, 3) = ({K}, {V}, 3), got {self.disp.shape}")
+        need(self.fp_vertex.shape == (P,), f"fp_vertex must be ({P},), got {self.fp_vertex.shape}")
+        need(P == 0 or (self.fp_vertex.min() >= 0 and self.fp_vertex.max() < V), "FP vertex index out of range")
+        need(self.regions.shape[0] == V and self.regions.shape[1] == len(self.region_names),
+             f"regions must be (V, R) = ({V}, {len(self.region_names)}), got {self.regions.shape}")
+        need(np.allclose(self.regions.sum(axis=1), 1.0, atol=1e-4), "region weights must sum to 1 at every vertex")
+        need(np.isfinite(self.neutral).all() and np.isfinite(self.disp).all(), "non-finite coordinates")
+        if self.face_part is not None:
+            need(self.face_part.shape == (len(self.faces),), "face_part must be (T,)")
+        for k, v in self.select.items():
+            need(v.shape == (K,), f"select[{k}] must be ({K},)")
+        return self
+
+
+def build_bank(rig: Rig, recipes: Recipes | str | None = None, name: str | None = None) -> Bank:
+    """Build a bank from a rig: key expressions from ``recipes``, or one entry per target (``"rig"``)."""
+    rig.check()
+    targets = rig.targets
+    if not targets:
+        raise BankError(f"rig {rig.name!r} has no shape targets to build a bank from")
+    tnames = list(targets)
+    tstack = None
+
+    def target_matrix():
+        nonlocal tstack
+        if tstack is None:
+            tstack = np.stack([targets[t] for t in tnames]).astype(np.float32)  # (N, V, 3)
+        return tstack
+
+    rig_bank = recipes is None or recipes == RIG
+    # a rig bank still answers FAP 1/2: the default recipes, expressed over the bank's own entries
+    rec = load_recipes("default") if rig_bank else recipes if isinstance(recipes, Recipes) else load_recipes(recipes)
+    if rig_bank:
+        labels = tnames
+        disp = target_matrix()
+        recipe_map = {t: {t: 1.0} for t in tnames}
+    else:
+        recipe_map = check_resolvable(rec, targets, rig.name)
+        labels = list(recipe_map)
+        W = np.array([[recipe_map[lab].get(t, 0.0) for t in tnames] for lab in labels], np.float32)  # (K, N)
+        disp = (W @ target_matrix().reshape(len(tnames), -1)).reshape(len(labels), rig.n_vertices, 3)
+    kind = "rig" if rig_bank else "keyexpr"
+    select = _selection_weights(rec, labels, targets, rig_bank)
+
+    fp_ids = tuple(sorted(rig.fp, key=_fp_sort_key))
+    fp_vertex = np.array([rig.fp[p] for p in fp_ids], np.int64)
+    points = {p: rig.neutral[rig.fp[p]] for p in fp_ids}
+    fapu = fapu_from_points(points)
+    regions = region_weights(rig.neutral, points, fapu)
+    bank = Bank(
+        name=name or f"{rig.name}-{kind}", neutral=np.asarray(rig.neutral, np.float64),
+        faces=np.asarray(rig.faces, np.int32), labels=tuple(labels), disp=np.ascontiguousarray(disp, np.float32),
+        fp_ids=fp_ids, fp_vertex=fp_vertex, fapu=fapu, regions=regions, face_part=np.asarray(rig.face_part, np.int16),
+        part_names=tuple(rig.part_names), eye_vertices={k: np.asarray(v) for k, v in rig.eye_vertices.items()},
+        eye_centres={k: np.asarray(v, float) for k, v in rig.eye_centres.items()},
+        pivot=None if rig.pivot is None else np.asarray(rig.pivot, float),
+        skin_vertices=None if rig.skin_vertices is None else np.asarray(rig.skin_vertices),
+        select=select, recipes=recipe_map, units=rig.units,
+        meta={"rig": rig.name, "kind": kind, "recipes": RIG if rig_bank else rec.source,
+              "rig_meta": _jsonable(rig.meta)},
+    )
+    return bank.check()
+
+
+def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool) -> dict[str, np.ndarray]:
+    """(K,) weights for each FAP 2 expression / FAP 1 viseme the recipes select."""
+    out = {}
+    for key, sel in (("expression", rec.fap2), ("viseme", rec.fap1)):
+        for num, label in sel.items():
+            if rig_bank:
+                r, _ = resolve(rec.expressions[label], targets)
+                if not r:
+                    continue
+                w = np.array([r.get(t, 0.0) for t in labels])
+            elif label in labels:
+                w = np.zeros(len(labels))
+                w[labels.index(label)] = 1.0
+            else:
+                continue
+            out[f"{key}:{num}"] = w
+    return out
+
+
+def _fp_sort_key(pid: str) -> tuple[int, int]:
+    g, i = pid.split(".")
+    return int(g), int(i)
+
+
+def _jsonable(obj):
+    try:
+        json.dumps(obj)
+        return obj
+    except TypeError:
+        return {k: str(v) for k, v in obj.items()} if isinstance(obj, dict) else str(obj)

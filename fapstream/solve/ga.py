@@ -1,0 +1,91 @@
+"""``ga``: the project's recommended genetic algorithm (the default solver).
+
+Same skeleton as the paper (a population seeded from the bank, three-way tournaments, the worst of
+three replaced by an offspring of the other two, the best ever seen kept), with operators that
+measurably help (see the README's evaluation):
+
+- fitness is the region's least-squares FP error (direction *and* length), not the cosine alone;
+- blend crossover with a random factor per weight (BLX-0.25) and sparse Gaussian mutation;
+- the offspring is rescaled to its least-squares-optimal length (the paper's "match the target's
+  length", done so it cannot explode), and weights stay in [0, wmax];
+- the worst is replaced only by a better offspring (elitist steady state);
+- the best is refined by bounded least squares (projected coordinate descent), a memetic step:
+  the problem is convex, so this reaches the optimum the search found the basin of;
+- warm start: a frame starts from the previous frame's best few individuals (elites) plus the bank
+  members re-inserted, which keeps the diversity needed to follow a new expression; carrying the
+  whole population over makes it collapse onto one blend (measured: twice the error).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Problem, Solver, register
+from .kernels import ga_kernel
+from .lsq import normal_equations
+
+
+@register
+class GASolver(Solver):
+    """The recommended GA: least-squares fitness, blend crossover, mutation, elitism, LSQ polish, warm start."""
+
+    name = "ga"
+
+    def __init__(self, bank, seed: int = 0, regions="auto", generations: int = 70, elites: int = 3,
+                 warm: str = "elite", polish: int = 30, ridge: float = 1e-5, smooth: float = 0.0,
+                 mutation: float = 0.1, wmax: float = 1.0):
+        if warm not in ("elite", "none", "population"):
+            raise ValueError(f"warm must be elite, population or none, got {warm!r}")
+        self.generations, self.elites, self.warm = int(generations), int(elites), warm
+        self.polish, self.ridge, self.smooth = int(polish), float(ridge), float(smooth)
+        self.mutation, self.wmax = float(mutation), float(wmax)
+        super().__init__(bank, seed=seed, regions=regions)
+
+    def reset(self) -> None:
+        """Start a new stream."""
+        super().reset()
+        self._pop: np.ndarray | None = None  # (R, N, K) previous final population, best first
+
+    def _after_neutral(self) -> None:
+        self._pop = None
+
+    def draw(self, R: int, K: int):
+        """The random numbers of one frame: tournament uniforms, crossover factors, mutation steps."""
+        G = self.generations
+        block = self.rng.random((R, G, 3 + 2 * K))  # one draw per frame: numpy's per-call cost dominates
+        u = block[:, :, :3]
+        alpha = -0.25 + 1.5 * block[:, :, 3:3 + K]
+        # a gene mutates with probability 1/K; the same uniform, rescaled, gives a step of the chosen spread
+        v = block[:, :, 3 + K:] * K
+        step = (2.0 * v - 1.0) * (np.sqrt(3.0) * self.mutation * self.wmax)
+        mut = np.where(v < 1.0, step, 0.0)
+        return u, alpha, mut
+
+    def populations(self, Q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Initial populations: each bank member at its best intensity, the neutral face, warm elites."""
+        R, K = c.shape
+        d = np.einsum("rkk->rk", Q)
+        scale = np.clip(np.where(d > 0, c / np.where(d > 0, d, 1), 0.0), 0.0, self.wmax)  # (R, K)
+        members = np.einsum("rk,kl->rkl", scale, np.eye(K))  # (R, K, K)
+        parts = [members, np.zeros((R, 1, K))]
+        if self.warm == "elite" and self._pop is not None:
+            parts.append(self._pop[:, : self.elites])
+        if self.warm == "population" and self._pop is not None:
+            parts = [self._pop]
+        W = np.ascontiguousarray(np.concatenate(parts, axis=1))
+        return W, np.full(R, W.shape[1], np.int64)
+
+    def _solve(self, prob: Problem):
+        K, R = self.bank.K, self.R
+        Q, c, e0 = normal_equations(prob, self.ridge, self.smooth, self.prev)
+        W, sizes = self.populations(Q, c)
+        u, alpha, mut = self.draw(R, K)
+        hist = np.zeros((R, self.generations + 1))
+        E = np.empty(W.shape[:2])
+        best, best_e = ga_kernel(Q, c, e0, W, sizes, u, alpha, mut, self.wmax, self.polish, hist, E)
+        # keep the final population best-first for the next frame's warm start
+        order = np.argsort(E, axis=1)
+        pop = np.take_along_axis(W, order[:, :, None], axis=1)
+        pop[:, 0] = best  # the polished best leads
+        self._pop = pop
+        return best, None, {"energy": best_e, "history": hist}

@@ -1,0 +1,52 @@
+"""``rbf``: the bank-free geometric baseline (Noh et al. 2000): the FP displacements are spread over
+the mesh by a thin-plate-spline radial basis function, one per axis, fitted on the FPs whose
+component the frame constrains. Eyeballs stay rigid. This is what the paper argues against: it
+knows nothing of cheeks or folds (and from FAP-only components it is often worse than nothing).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import RBFInterpolator
+
+from .base import Problem, Solver, register
+
+
+@register
+class RBFSolver(Solver):
+    """Thin-plate-spline interpolation of the FP displacements over the whole mesh, per axis."""
+
+    name = "rbf"
+    uses_regions = False
+
+    def __init__(self, bank, seed: int = 0, regions="off", kernel: str = "thin_plate_spline", smoothing: float = 0.0):
+        self.kernel, self.smoothing = kernel, float(smoothing)
+        self._maps: dict[bytes, list[np.ndarray]] = {}
+        super().__init__(bank, seed=seed, regions="off")
+        moving = np.ones(bank.V, bool)
+        for idx in bank.eye_vertices.values():
+            moving[idx] = False
+        self._moving = np.flatnonzero(moving)
+
+    def _operator(self, fps: np.ndarray) -> np.ndarray:
+        """(V', n) linear map from n FP values to the moving vertices (cached per FP set)."""
+        key = fps.tobytes()
+        op = self._maps.get(key)
+        if op is None:
+            x = self.bank.fp_neutral[fps]
+            n = len(fps)
+            degree = 1 if n >= 5 else 0
+            interp = RBFInterpolator(x, np.eye(n), kernel=self.kernel, smoothing=self.smoothing, degree=degree)
+            op = interp(self.bank.neutral[self._moving])
+            self._maps[key] = op
+        return op
+
+    def _solve(self, prob: Problem):
+        disp = np.zeros((self.bank.V, 3))
+        for axis in range(3):
+            sel = prob.axis == axis
+            if not sel.any():
+                continue
+            op = self._operator(prob.fp[sel])
+            disp[self._moving, axis] = op @ prob.t[sel]
+        return np.zeros((1, self.bank.K)), disp, {}
