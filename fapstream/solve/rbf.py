@@ -35,8 +35,12 @@ class RBFSolver(Solver):
         if op is None:
             x = self.bank.fp_neutral[fps]
             n = len(fps)
-            degree = 1 if n >= 5 else 0
-            interp = RBFInterpolator(x, np.eye(n), kernel=self.kernel, smoothing=self.smoothing, degree=degree)
+            try:
+                if n < 5:  # too few points for the spline's affine part
+                    raise np.linalg.LinAlgError
+                interp = RBFInterpolator(x, np.eye(n), kernel=self.kernel, smoothing=self.smoothing, degree=1)
+            except np.linalg.LinAlgError:  # few or coplanar FPs: a plain linear-kernel interpolant
+                interp = RBFInterpolator(x, np.eye(n), kernel="linear", smoothing=self.smoothing, degree=0)
             op = interp(self.bank.neutral[self._moving])
             self._maps[key] = op
         return op

@@ -8,7 +8,7 @@ import numpy as np
 from ..face.bank import Bank
 from .base import Problem
 from .ga_paper import subgoals
-from .kernels import pick3
+from .kernels import _fitness, _length_sum, pick3
 
 
 def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarray, R: int,
@@ -30,11 +30,8 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
         weights = [np.eye(bank.K)[k] for k in members]
 
         def fitness(mesh):
-            F = mesh[bank.fp_vertex] * maskf
-            fn = np.linalg.norm(F, axis=1)
-            cos = np.where(fn > 0, (F * T).sum(axis=1) / np.where(fn > 0, fn * np.where(tnorm > 0, tnorm, 1), 1), 0.0)
-            n = valid[r].sum()
-            return float((cos * valid[r]).sum() / n) if n else 0.0
+            # the same scalar cosine mean as the fast solver, so ties break identically
+            return _fitness(np.ascontiguousarray(mesh[bank.fp_vertex] * maskf), T, tnorm, valid[r])
 
         if tlen[r] <= 0 or not meshes:
             answers.append(np.zeros((bank.V, 3)))
@@ -54,7 +51,7 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
                 child = 0.5 * (meshes[pa] + meshes[pb])
                 cw = 0.5 * (weights[pa] + weights[pb])
                 F = child[bank.fp_vertex] * maskf
-                length = float((np.linalg.norm(F, axis=1) * insub[r]).sum())
+                length = _length_sum(np.ascontiguousarray(F), insub[r])
                 if length > 1e-12 * tlen[r]:
                     s = tlen[r] / length
                     if cw.max() > 0 and s * cw.max() > wcap:
