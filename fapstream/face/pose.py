@@ -1,0 +1,63 @@
+"""Rigid motion of a face: the head rotation of FAPs 48-50 about the pivot (FP 7.1) and the eyeball
+rotations of FAPs 23-26 about the eye centres, in MPEG-4 axes.
+
+The head rotation is R = Ry(yaw) Rx(pitch) Rz(roll): positive pitch tilts the nose down (-y),
+positive yaw turns it toward the face's own left (+x), positive roll tips the top of the head
+toward the face's right (-x), as the FAP table's directions say.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotation_matrix(pitch: float, yaw: float, roll: float) -> np.ndarray:
+    """(3, 3) head rotation from FAP 48-50 angles in radians."""
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    cr, sr = np.cos(roll), np.sin(roll)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
+    Ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    Rz = np.array([[cr, -sr, 0.0], [sr, cr, 0.0], [0.0, 0.0, 1.0]])
+    return Ry @ Rx @ Rz
+
+
+def head_angles(R: np.ndarray) -> np.ndarray:
+    """(pitch, yaw, roll) radians of a rotation built by :func:`rotation_matrix`."""
+    pitch = np.arcsin(np.clip(-R[1, 2], -1.0, 1.0))
+    yaw = np.arctan2(R[0, 2], R[2, 2])
+    roll = np.arctan2(R[1, 0], R[1, 1])
+    return np.array([pitch, yaw, roll])
+
+
+def eye_rotation(yaw: float, pitch: float) -> np.ndarray:
+    """(3, 3) eyeball rotation from FAP 23-26 angles: the gaze (+z) turns toward +x / -y for positive values."""
+    return rotation_matrix(pitch, yaw, 0.0)
+
+
+def rigid_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation R (3, 3) that best maps point set a (N, 3) onto b (N, 3), centroids removed (Kabsch)."""
+    A = a - a.mean(axis=0)
+    B = b - b.mean(axis=0)
+    U, _, Vt = np.linalg.svd(A.T @ B)
+    d = np.sign(np.linalg.det(U @ Vt))
+    return (U @ np.diag([1.0, 1.0, d]) @ Vt).T
+
+
+def apply_pose(positions: np.ndarray, pivot: np.ndarray, head: np.ndarray, eyes: np.ndarray | None = None,
+               eye_vertices: dict | None = None, eye_centres: dict | None = None) -> np.ndarray:
+    """Rotate eyeballs about their centres, then the whole head about the pivot; returns new (V, 3).
+
+    ``head``: (3,) pitch, yaw, roll; ``eyes``: (2, 2) [left, right] x [yaw, pitch], radians.
+    """
+    out = np.array(positions, dtype=np.float64, copy=True)
+    if eyes is not None and eye_vertices:
+        for row, side in enumerate(("L", "R")):
+            if side in eye_vertices and (eyes[row] != 0).any():
+                idx = eye_vertices[side]
+                c = eye_centres[side]
+                out[idx] = (out[idx] - c) @ eye_rotation(eyes[row, 0], eyes[row, 1]).T + c
+    if np.any(head):
+        R = rotation_matrix(*head)
+        out = (out - pivot) @ R.T + pivot
+    return out

@@ -1,0 +1,253 @@
+"""Solver evaluation: leave-one-out on a bank, sequences with known ground truth, timing, and the
+GA's fitness over generations (the paper's Figure 2b).
+
+Targets are made the way a FAP stream makes them: each true mesh is FAP-encoded (FP displacement
+along each linear FAP's axis, rounded to whole FAPU) and decoded again, so every method sees only
+what a .fap file carries. Errors are measured on the bank's skin vertices: the mean and 95th
+percentile vertex distance, and the mean distance relative to the mean true displacement
+(1.0 = as bad as showing the neutral face).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from ..encode import FapEncoder
+from ..face.bank import Bank
+from ..mpeg4.motion import FapToMotion, FrameTargets
+from .base import make_solver
+
+# (row name, solver name, options)
+VARIANTS = [
+    ("ga-paper", "ga-paper", {"regions": "on"}),
+    ("ga-paper global", "ga-paper", {"regions": "off"}),
+    ("ga", "ga", {}),
+    ("ga without polish", "ga", {"polish": 0}),
+    ("nnls", "nnls", {}),
+    ("nnls regions", "nnls", {"regions": "on"}),
+    ("nnls global", "nnls", {"regions": "off"}),
+    ("rbf", "rbf", {}),
+]
+WARM_VARIANTS = [
+    ("ga warm=elite (default)", "ga", {"warm": "elite"}),
+    ("ga warm=population", "ga", {"warm": "population"}),
+    ("ga cold", "ga", {"warm": "none"}),
+    ("ga no polish, warm=elite", "ga", {"warm": "elite", "polish": 0}),
+    ("ga no polish, warm=popul.", "ga", {"warm": "population", "polish": 0}),
+    ("ga no polish, cold", "ga", {"warm": "none", "polish": 0}),
+    ("ga-paper cold", "ga-paper", {"warm": "none"}),
+    ("ga-paper warm=population", "ga-paper", {"warm": "population"}),
+    ("nnls", "nnls", {}),
+    ("nnls smooth=0.05", "nnls", {"smooth": 0.05}),
+]
+
+
+@dataclass
+class Row:
+    """One line of an evaluation table."""
+
+    name: str
+    rel: float  # mean vertex error / mean true displacement
+    mean: float  # mean vertex error, model units
+    p95: float  # 95th percentile vertex error, model units
+    fp: float  # mean FP position error, model units
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """Plain-data form for JSON."""
+        return {"name": self.name, "rel": self.rel, "mean": self.mean, "p95": self.p95, "fp": self.fp, **self.extra}
+
+
+def fap_targets(bank: Bank, conv: FapToMotion, enc: FapEncoder, number: int, disp: np.ndarray) -> FrameTargets:
+    """Targets a FAP stream would carry for the true displacement ``disp`` (V, 3)."""
+    frame = enc.frame(number, bank.neutral + disp)
+    return conv(frame)
+
+
+def _errors(bank: Bank, got: np.ndarray, true: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """Per-frame vertex distances on the skin (F, S), the mean true motion, FP distances (F, P)."""
+    skin = bank.skin_vertices if bank.skin_vertices is not None else np.arange(bank.V)
+    d = np.linalg.norm(got[:, skin] - true[:, skin], axis=2)
+    motion = float(np.linalg.norm(true[:, skin], axis=2).mean())
+    fpd = np.linalg.norm(got[:, bank.fp_vertex] - true[:, bank.fp_vertex], axis=2)
+    return d, motion, fpd
+
+
+def _row(name: str, bank: Bank, got: np.ndarray, true: np.ndarray, **extra) -> Row:
+    d, motion, fpd = _errors(bank, got, true)
+    return Row(name, float(d.mean() / max(motion, 1e-12)), float(d.mean()), float(np.percentile(d, 95)),
+               float(fpd.mean()), extra)
+
+
+def oracle(bank: Bank, true: np.ndarray, regions: bool) -> np.ndarray:
+    """The best bounded bank blend fitted to the whole true meshes (F, V, 3): a floor for any bank method."""
+    skin = bank.skin_vertices if bank.skin_vertices is not None else np.arange(bank.V)
+    out = np.empty_like(true)
+    B = bank.disp[:, skin].reshape(bank.K, -1).T.astype(np.float64)  # (3S, K)
+    for i, t in enumerate(true):
+        if regions:
+            W = np.zeros((bank.regions.shape[1], bank.K))
+            for r in range(len(W)):
+                rw = np.repeat(np.sqrt(bank.regions[skin, r]), 3)
+                W[r] = lsq_linear(B * rw[:, None], t[skin].ravel() * rw, bounds=(0, 1)).x
+            out[i] = bank.displacement(W)
+        else:
+            out[i] = bank.displacement(lsq_linear(B, t[skin].ravel(), bounds=(0, 1)).x)
+    return out
+
+
+def solve_sequence(bank: Bank, targets: list[FrameTargets], solver: str, seed: int = 0, **opts) -> tuple[np.ndarray, float]:
+    """Displacements (F, V, 3) a solver gives for a target sequence, and its seconds per frame."""
+    s = make_solver(solver, bank, seed=seed, **opts)
+    sols = []
+    t0 = time.perf_counter()
+    for t in targets:
+        sols.append(s.solve(t))
+    dt = (time.perf_counter() - t0) / max(len(targets), 1)
+    return np.stack([s.positions(x) - bank.neutral for x in sols]), dt
+
+
+def leave_one_out(bank: Bank, variants=VARIANTS, seed: int = 0) -> list[Row]:
+    """Remove each entry, give its FP motion as the target, solve with the rest; rows per variant."""
+    truth = bank.disp.astype(np.float64)
+    results = {name: [] for name, _, _ in variants}
+    results["oracle (best blend)"] = []
+    times = {name: [] for name, _, _ in variants}
+    for k in range(bank.K):
+        sub = subset(bank, [i for i in range(bank.K) if i != k])
+        conv = FapToMotion(sub.fp_ids, sub.fapu)
+        enc = FapEncoder(sub, rotations=False)
+        tg = [fap_targets(sub, conv, enc, 0, truth[k])]
+        for name, solver, opts in variants:
+            got, dt = solve_sequence(sub, tg, solver, seed=seed, **opts)
+            results[name].append(got[0])
+            times[name].append(dt)
+        results["oracle (best blend)"].append(oracle(sub, truth[k:k + 1], regions=False)[0])
+    rows = []
+    for name, got in results.items():
+        extra = {"s_per_frame": float(np.mean(times[name]))} if name in times else {}
+        rows.append(_row(name, bank, np.stack(got), truth, **extra))
+    return rows
+
+
+def subset(bank: Bank, keep: list[int]) -> Bank:
+    """A bank with only the given entries (selections re-indexed, dropped entries' weight lost)."""
+    import dataclasses
+
+    keep = list(keep)
+    return dataclasses.replace(
+        bank, labels=tuple(bank.labels[i] for i in keep), disp=bank.disp[keep],
+        select={k: v[keep] for k, v in bank.select.items()},
+        recipes={bank.labels[i]: bank.recipes.get(bank.labels[i], {}) for i in keep},
+    )
+
+
+def jitter(seq: np.ndarray, vertices: np.ndarray) -> float:
+    """Mean second difference of vertex positions over a sequence (F, V, 3): temporal roughness."""
+    if len(seq) < 3:
+        return 0.0
+    d2 = seq[2:, vertices] - 2 * seq[1:-1, vertices] + seq[:-2, vertices]
+    return float(np.linalg.norm(d2, axis=2).mean())
+
+
+def sequence_eval(bank: Bank, truth: np.ndarray, variants=VARIANTS, seed: int = 0) -> list[Row]:
+    """Accuracy and jitter of each variant on a ground-truth sequence of displacements (F, V, 3)."""
+    conv = FapToMotion(bank.fp_ids, bank.fapu)
+    enc = FapEncoder(bank, rotations=False)
+    targets = [fap_targets(bank, conv, enc, i, d) for i, d in enumerate(truth)]
+    skin = bank.skin_vertices if bank.skin_vertices is not None else np.arange(bank.V)
+    j_true = max(jitter(truth, skin), 1e-12)
+    rows = []
+    for name, solver, opts in variants:
+        got, dt = solve_sequence(bank, targets, solver, seed=seed, **opts)
+        rows.append(_row(name, bank, got, truth, jitter=jitter(got, skin) / j_true, s_per_frame=dt))
+    floor = oracle(bank, truth, regions=False)
+    rows.append(_row("oracle (best blend)", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
+    return rows
+
+
+def fitness_history(bank: Bank, target: FrameTargets, seed: int = 0, generations: int = 70) -> dict:
+    """Best fitness per generation of ``ga-paper`` (mean cosine) and ``ga`` (energy) on one target."""
+    paper = make_solver("ga-paper", bank, seed=seed, generations=generations, regions="on").solve(target)
+    ga = make_solver("ga", bank, seed=seed, generations=generations, polish=0).solve(target)
+    return {"ga-paper": paper.info["history"], "ga": ga.info["history"]}
+
+
+def format_table(rows: list[Row], title: str) -> str:
+    """A plain-text table of evaluation rows."""
+    head = f"{'method':<26} {'rel err':>8} {'mean':>8} {'p95':>8} {'FP err':>8}"
+    has_j = any("jitter" in r.extra for r in rows)
+    has_t = any("s_per_frame" in r.extra for r in rows)
+    head += (f" {'jitter':>8}" if has_j else "") + (f" {'ms/frame':>9}" if has_t else "")
+    lines = [title, head, "-" * len(head)]
+    for r in rows:
+        line = f"{r.name:<26} {r.rel:>8.3f} {r.mean:>8.4f} {r.p95:>8.4f} {r.fp:>8.4f}"
+        if has_j:
+            line += f" {r.extra['jitter']:>8.2f}" if "jitter" in r.extra else f" {'':>8}"
+        if has_t:
+            line += f" {1000 * r.extra['s_per_frame']:>9.3f}" if "s_per_frame" in r.extra else f" {'':>9}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def truth_sequence(rig_bank: Bank, key_bank: Bank, frames: int = 120, seed: int = 0, hold: int = 12) -> np.ndarray:
+    """A ground-truth displacement sequence (F, V, 3) in the rig's own unit space.
+
+    Key frames every ``hold`` frames are a random key expression (the key bank's recipe, in rig
+    units) at a random intensity plus a few random extra units, so a key-expression bank cannot
+    represent them exactly; between key frames the weights ease smoothly.
+    """
+    rng = np.random.default_rng(seed)
+    names = list(rig_bank.labels)
+    n_keys = frames // hold + 2
+    keys = np.zeros((n_keys, len(names)))
+    for i in range(1, n_keys):
+        label = key_bank.labels[rng.integers(key_bank.K)]
+        for t, w in key_bank.recipes.get(label, {}).items():
+            if t in names:
+                keys[i, names.index(t)] += w * rng.uniform(0.5, 1.0)
+        extra = rng.choice(len(names), 2, replace=False)
+        keys[i, extra] += rng.uniform(0.1, 0.4, 2)
+    keys = np.clip(keys, 0.0, 1.0)
+    keys[-1] = 0.0
+    t = np.arange(frames) / hold
+    i0 = np.floor(t).astype(int)
+    s = t - i0
+    s = s * s * (3 - 2 * s)
+    W = keys[i0] * (1 - s)[:, None] + keys[i0 + 1] * s[:, None]
+    return (W @ rig_bank.disp.reshape(rig_bank.K, -1)).reshape(frames, rig_bank.V, 3)
+
+
+def plot_history(histories: dict, path: str, title: str = "GA fitness over generations") -> None:
+    """Write a small line chart (PNG) of best fitness per generation; one line per region of ga-paper."""
+    from PIL import Image, ImageDraw
+
+    W, H, m = 640, 400, 56
+    img = Image.new("RGB", (W, H), "white")
+    dr = ImageDraw.Draw(img)
+    hist = np.asarray(histories["ga-paper"])
+    lo, hi = min(0.0, float(hist.min())), 1.0
+    G = hist.shape[1] - 1
+    dr.rectangle([m, m // 2, W - m // 2, H - m], outline="black")
+    for k in range(6):
+        y = H - m - k * (H - 1.5 * m) / 5
+        dr.line([m - 4, y, m, y], fill="black")
+        dr.text((6, y - 6), f"{lo + k * (hi - lo) / 5:.1f}", fill="black")
+    for g in range(0, G + 1, 10):
+        x = m + g * (W - 1.5 * m) / G
+        dr.line([x, H - m, x, H - m + 4], fill="black")
+        dr.text((x - 6, H - m + 8), str(g), fill="black")
+    colours = ["#c0392b", "#2471a3", "#229954", "#b7950b"]
+    names = ("upper left", "upper right", "lower left", "lower right") if len(hist) == 4 else ("face",)
+    for r, h in enumerate(hist):
+        pts = [(m + g * (W - 1.5 * m) / G, H - m - (v - lo) / (hi - lo) * (H - 1.5 * m)) for g, v in enumerate(h)]
+        dr.line(pts, fill=colours[r % 4], width=2)
+        dr.text((W - 170, m // 2 + 10 + 16 * r), f"region {names[r]}", fill=colours[r % 4])
+    dr.text((m, 8), title, fill="black")
+    dr.text((W // 2 - 60, H - 20), "generation", fill="black")
+    dr.text((m + 6, m // 2 + 6), "best fitness (mean cos)", fill="black")
+    img.save(path)
