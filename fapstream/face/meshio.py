@@ -97,14 +97,29 @@ def _vertices_slow(data: bytes, where: str) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, 3)
 
 
+def _tokens_per_line(block: bytes, n_lines: int) -> np.ndarray:
+    """(n_lines,) number of whitespace-separated tokens on each line of ``block``.
+
+    The total count alone would let a 2-number line and a 4-number line pass as two vertices.
+    """
+    buf = np.frombuffer(block, np.uint8)
+    space = buf <= 32  # blanks, tabs, CR and the joining newlines
+    starts = ~space
+    starts[1:] &= space[:-1]
+    return np.bincount(np.cumsum(buf == 10)[starts], minlength=n_lines)
+
+
 def parse_obj_vertices(data: bytes, where: str = "<obj>") -> np.ndarray:
     """(V, 3) float64 positions of the ``v`` lines of OBJ text ``data``, in file order."""
     lines = _V_RE.findall(data)
     if not lines:
         return np.zeros((0, 3))
-    flat = _numbers(b"\n".join(lines))
-    if flat.size != 3 * len(lines):
+    block = b"\n".join(lines)
+    if not (_tokens_per_line(block, len(lines)) == 3).all():
         # optional w / vertex colours, trailing comments or a malformed line: find out line by line
+        return _vertices_slow(data, where)
+    flat = _numbers(block)
+    if flat.size != 3 * len(lines):
         return _vertices_slow(data, where)
     v = flat.reshape(-1, 3)
     if not np.isfinite(v).all():
@@ -127,26 +142,32 @@ def _faces_slow_check(data: bytes, where: str) -> None:
     raise BankError(f"{where}: could not parse the face lines")  # pragma: no cover - fast path disagreed
 
 
-def parse_obj_faces(data: bytes, n_vertices: int, where: str = "<obj>"):
-    """Fan-triangulate the ``f`` lines of OBJ text: ``(faces (T, 3) int32, face_poly (T,) int32, corners)``.
+def parse_obj_faces(data: bytes, n_vertices: int, where: str = "<obj>") -> tuple[np.ndarray, np.ndarray]:
+    """Fan-triangulate the ``f`` lines of OBJ text: ``(faces (T, 3) int32, face_poly (T,) int32)``.
 
-    ``corners`` is a (P,) int array of each polygon's corner count. Negative (relative) indices are
-    resolved against the vertices defined before the face line, as the OBJ format says.
+    Negative (relative) indices are resolved against the vertices defined before the face line, as the
+    OBJ format says.
     """
+    faces, face_poly, _ = _parse_faces(data, n_vertices, where)
+    return faces, face_poly
+
+
+def _parse_faces(data: bytes, n_vertices: int, where: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``parse_obj_faces`` plus the (P,) byte offsets of the face lines (for the materials)."""
     matches = list(_F_RE.finditer(data))
     if not matches:
         return np.zeros((0, 3), np.int32), np.zeros(0, np.int32), np.zeros(0, np.int64)
-    bodies = [_REF_RE.sub(b"", m.group(1)) for m in matches]
+    bodies = [_REF_RE.sub(b"", m.group(1).split(b"#", 1)[0]) for m in matches]
     counts = np.fromiter((len(b.split()) for b in bodies), dtype=np.int64, count=len(bodies))
     flat = _numbers(b"\n".join(bodies))
     if flat.size != counts.sum() or (counts < 3).any() or not np.all(flat == np.round(flat)):
         _faces_slow_check(data, where)
     idx = flat.astype(np.int64)
     poly_of_corner = np.repeat(np.arange(len(counts)), counts)
+    fpos = np.array([m.start() for m in matches], dtype=np.int64)
     if (idx < 0).any():
         # relative index: -1 is the last vertex defined before this face line
         vpos = np.array([m.start() for m in _V_RE.finditer(data)], dtype=np.int64)
-        fpos = np.array([m.start() for m in matches], dtype=np.int64)
         nv_before = np.searchsorted(vpos, fpos)[poly_of_corner]
         idx = np.where(idx < 0, nv_before + idx, idx - 1)
         bad_rel = (idx < 0) & (flat < 0)
@@ -166,11 +187,11 @@ def parse_obj_faces(data: bytes, n_vertices: int, where: str = "<obj>"):
     local = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)
     s = starts[face_poly]
     faces = np.stack([idx[s], idx[s + local + 1], idx[s + local + 2]], axis=1).astype(np.int32)
-    return faces, face_poly.astype(np.int32), counts
+    return faces, face_poly.astype(np.int32), fpos
 
 
-def _materials(data: bytes, face_poly: np.ndarray, n_poly: int) -> tuple[np.ndarray, tuple[str, ...]]:
-    """(T,) material index of each triangle from the ``usemtl`` lines before its polygon."""
+def _materials(data: bytes, face_poly: np.ndarray, fpos: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+    """(T,) material index of each triangle from the last ``usemtl`` line before its polygon's line."""
     mtl = list(_MTL_RE.finditer(data))
     if not mtl:
         return np.zeros(face_poly.shape, np.int16), ("",)
@@ -181,9 +202,7 @@ def _materials(data: bytes, face_poly: np.ndarray, n_poly: int) -> tuple[np.ndar
         if name not in names:
             names.append(name)
         code.append(names.index(name))
-    mpos = np.array([m.start() for m in mtl])
-    fpos = np.array([m.start() for m in _F_RE.finditer(data)])
-    which = np.searchsorted(mpos, fpos) - 1  # last usemtl before each face line, -1 if none
+    which = np.searchsorted(np.array([m.start() for m in mtl]), fpos) - 1  # -1: no usemtl yet
     poly_mat = np.where(which >= 0, np.array(code)[np.maximum(which, 0)], 0)
     return poly_mat[face_poly].astype(np.int16), tuple(names)
 
@@ -197,8 +216,8 @@ def read_obj(path: str | os.PathLike, data: bytes | None = None, with_faces: boo
     if len(v) == 0:
         raise BankError(f"{where}: no vertices ('v' lines) found; is this an OBJ mesh?")
     if with_faces:
-        faces, face_poly, _ = parse_obj_faces(data, len(v), where)
-        mat, names = _materials(data, face_poly, int(face_poly[-1]) + 1 if face_poly.size else 0)
+        faces, face_poly, fpos = _parse_faces(data, len(v), where)
+        mat, names = _materials(data, face_poly, fpos)
     else:
         faces, face_poly, mat, names = np.zeros((0, 3), np.int32), np.zeros(0, np.int32), np.zeros(0, np.int16), ("",)
     return MeshData(where, v, faces, face_poly, mat, names)
@@ -245,8 +264,8 @@ def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray |
     parts = []
     if header:
         parts.append("".join(f"# {line}\n" for line in header.splitlines()))
-    # %.9g round-trips float32 exactly and ICT's 6-digit values unchanged
-    parts.append("".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in v.tolist()))
+    # repr is the shortest text that reads back as the same float64: exact round trips, ICT's values unchanged
+    parts.append("".join(f"v {x!r} {y!r} {z!r}\n" for x, y, z in v.tolist()))
     if faces is not None and len(faces):
         f = np.asarray(faces, dtype=np.int64) + 1
         parts.append("".join(f"f {a} {b} {c}\n" for a, b, c in f.tolist()))

@@ -115,11 +115,15 @@ class Solver(ABC):
 
     def problem(self, targets: FrameTargets, mask: np.ndarray) -> Problem:
         """Flatten the constrained, fittable components of a frame."""
+        return self.problem_from(targets.disp, mask)
+
+    def problem_from(self, disp: np.ndarray, mask: np.ndarray) -> Problem:
+        """Flatten FP targets disp (P, 3) on the components of mask (P, 3) that the bank can move."""
         m = mask & self.movable[:, None]
         fp, axis = np.nonzero(m)
         A = self.bank.fp_disp[:, fp, axis].T  # (M, K)
         rho = self.bank.fp_regions[fp] if self.regions else np.ones((len(fp), 1))
-        return Problem(A, targets.disp[fp, axis], fp, axis, rho, m)
+        return Problem(A, disp[fp, axis], fp, axis, rho, m)
 
     def solve(self, targets: FrameTargets) -> Solution:
         """Solve one frame (frames of a stream must come in order: solvers may carry state)."""

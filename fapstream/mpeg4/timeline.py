@@ -1,0 +1,76 @@
+"""Putting a FAP stream on a regular output timeline: gaps filled, frame rate changed.
+
+Frame number n of a stream plays at (n - first) / fps. The output has one frame every 1/fps_out
+seconds over the same span. A low-level FAP at an output time between two stream frames is the
+linear interpolation of its values there (when both frames transmit it; otherwise the nearer frame
+decides, mask included). Visemes and expressions are structured choices, not numbers: they come from
+the nearer frame, except that a selection both frames share has its intensity or blend interpolated.
+With fps_out equal to the stream's and no gaps, frames pass through unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from .fapfile import Expression, FapFrame, Viseme
+
+
+def output_frame_count(first: int, last: int, fps_in: float, fps_out: float) -> int:
+    """Number of output frames covering stream frames first..last (each lasting 1/fps_in)."""
+    duration = (last - first + 1) / fps_in
+    return max(1, int(math.floor(duration * fps_out + 1e-9)))
+
+
+def _lerp_high(a, b, s, kind):
+    if a is None or b is None:
+        return a if s < 0.5 else b
+    if kind == "viseme" and (a.select1, a.select2) == (b.select1, b.select2):
+        return Viseme(a.select1, a.select2, int(round(a.blend + s * (b.blend - a.blend))), a.definition)
+    if kind == "expression" and (a.select1, a.select2) == (b.select1, b.select2):
+        return Expression(a.select1, int(round(a.intensity1 + s * (b.intensity1 - a.intensity1))), a.select2,
+                          int(round(a.intensity2 + s * (b.intensity2 - a.intensity2))), a.init_face, a.definition)
+    return a if s < 0.5 else b
+
+
+def interpolate(a: FapFrame, b: FapFrame, s: float, number: int) -> FapFrame:
+    """The frame a fraction s of the way from a to b (0 <= s <= 1), numbered ``number``."""
+    if s <= 0.0:
+        return FapFrame(number, a.mask, a.values, a.viseme, a.expression, a.line)
+    if s >= 1.0:
+        return FapFrame(number, b.mask, b.values, b.viseme, b.expression, b.line)
+    both = a.mask & b.mask
+    near = a if s < 0.5 else b
+    mask = np.where(both, True, near.mask)
+    values = np.where(both, a.values + s * (b.values - a.values), near.values)
+    values = np.where(mask, values, 0.0)
+    return FapFrame(number, mask, values, _lerp_high(a.viseme, b.viseme, s, "viseme"),
+                    _lerp_high(a.expression, b.expression, s, "expression"), near.line)
+
+
+def resample(frames: Iterable[FapFrame], fps_in: float, fps_out: float | None = None) -> Iterator[FapFrame]:
+    """Stream frames on a regular timeline at fps_out (default fps_in), numbered from 0; streams lazily."""
+    fps_out = fps_out or fps_in
+    it = iter(frames)
+    try:
+        prev = next(it)
+    except StopIteration:
+        return
+    first = prev.number
+    j = 0  # next output frame
+    for cur in it:
+        t_prev = (prev.number - first) / fps_in
+        t_cur = (cur.number - first) / fps_in
+        # output frames in [t_prev, t_cur) come from this pair; at the same rate that is prev itself
+        while j / fps_out < t_cur - 1e-9:
+            s = (j / fps_out - t_prev) / (t_cur - t_prev)
+            yield interpolate(prev, cur, max(s, 0.0), j)
+            j += 1
+        prev = cur
+    # the last stream frame holds until the end of its own duration
+    end = (prev.number - first + 1) / fps_in
+    while j / fps_out < end - 1e-9:
+        yield interpolate(prev, prev, 0.0, j)
+        j += 1
