@@ -224,16 +224,16 @@ def build_bank(rig: Rig, recipes: Recipes | str | None = None, name: str | None 
     # a rig bank still answers FAP 1/2: the default recipes, expressed over the bank's own entries
     rec = load_recipes("default") if rig_bank else recipes if isinstance(recipes, Recipes) else load_recipes(recipes)
     if rig_bank:
-        labels = tnames
-        disp = target_matrix()
-        recipe_map = {t: {t: 1.0} for t in tnames}
+        labels = list(rig.rig_bank) if rig.rig_bank is not None else tnames
+        disp = target_matrix()[[tnames.index(t) for t in labels]]
+        recipe_map = {t: {t: 1.0} for t in labels}
     else:
         recipe_map = check_resolvable(rec, targets, rig.name)
         labels = list(recipe_map)
         W = np.array([[recipe_map[lab].get(t, 0.0) for t in tnames] for lab in labels], np.float32)  # (K, N)
         disp = (W @ target_matrix().reshape(len(tnames), -1)).reshape(len(labels), rig.n_vertices, 3)
     kind = "rig" if rig_bank else "keyexpr"
-    select = _selection_weights(rec, labels, targets, rig_bank)
+    select = _selection_weights(rec, labels, targets, rig_bank, disp)
 
     fp_ids = tuple(sorted(rig.fp, key=_fp_sort_key))
     fp_vertex = np.array([rig.fp[p] for p in fp_ids], np.int64)
@@ -255,9 +255,15 @@ def build_bank(rig: Rig, recipes: Recipes | str | None = None, name: str | None 
     return bank.check()
 
 
-def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool) -> dict[str, np.ndarray]:
-    """(K,) weights for each FAP 2 expression / FAP 1 viseme the recipes select."""
+def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool, disp: np.ndarray) -> dict[str, np.ndarray]:
+    """(K,) weights for each FAP 2 expression / FAP 1 viseme the recipes select.
+
+    On a rig bank a selection uses targets directly where they are entries; a target that is not
+    (a combination of others) is re-expressed over the entries by least squares on the whole mesh.
+    """
     out = {}
+    gram = None
+    flat = disp.reshape(len(labels), -1)
     for key, sel in (("expression", rec.fap2), ("viseme", rec.fap1)):
         for num, label in sel.items():
             if rig_bank:
@@ -265,6 +271,13 @@ def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool)
                 if not r:
                     continue
                 w = np.array([r.get(t, 0.0) for t in labels])
+                rest = {t: v for t, v in r.items() if t not in labels}
+                if rest:
+                    if gram is None:
+                        gram = flat.astype(np.float64) @ flat.T.astype(np.float64)
+                        gram[np.diag_indices_from(gram)] += 1e-9 * max(float(np.trace(gram)) / len(gram), 1e-300)
+                    extra = sum(v * np.asarray(targets[t], np.float64).ravel() for t, v in rest.items())
+                    w = w + np.linalg.solve(gram, flat.astype(np.float64) @ extra)
             elif label in labels:
                 w = np.zeros(len(labels))
                 w[labels.index(label)] = 1.0

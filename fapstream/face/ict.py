@@ -659,6 +659,7 @@ def load_ict_rig(path: str | os.PathLike, cache: bool = True) -> Rig:
         pivot=estimate_pivot(N),
         skin_vertices=_range(FACE_AREA),
         units="cm",
+        rig_bank=tuple(t for s_, t in where.items() if table.shape_kind[s_] == "face"),
         meta={
             "source": meshes.sources[0],
             "sources": meshes.sources,

@@ -37,6 +37,10 @@ class Rig:
     skin_vertices: np.ndarray | None = None  # vertex indices of the face skin (the region errors are measured on)
     units: str = "cm"
     meta: dict = field(default_factory=dict)
+    # the targets a one-entry-per-unit ("rig") bank uses: the rig's independent expression shapes,
+    # without gaze/pupil shapes (the player rotates eyeballs) or combinations of other targets;
+    # None means every target
+    rig_bank: tuple[str, ...] | None = None
 
     @property
     def n_vertices(self) -> int:
@@ -79,6 +83,10 @@ class Rig:
                 raise BankError(f"{where}: {pid!r} is not an FDP feature point id")
             if not 0 <= int(v) < V:
                 raise BankError(f"{where}: FP {pid} maps to vertex {v}, outside 0..{V - 1}")
+        if self.rig_bank is not None:
+            unknown = [t for t in self.rig_bank if t not in self.targets]
+            if unknown:
+                raise BankError(f"{where}: rig_bank names targets the rig lacks: {', '.join(unknown)}")
         for side, idx in self.eye_vertices.items():
             if side not in ("L", "R") or side not in self.eye_centres:
                 raise BankError(f"{where}: eye_vertices/eye_centres must use sides 'L'/'R' and match")
