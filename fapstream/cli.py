@@ -12,25 +12,33 @@ import sys
 from typing import Callable, Sequence
 
 from . import __version__
-from .errors import FapstreamError
+from .errors import ConfigError, FapstreamError
 
 log = logging.getLogger("fapstream")
 
 EPILOG_MAIN = """\
-subcommands:
-  fapplay info FILE.fap [--json]     summarise a .fap stream
-  fapplay bank build|info|preview    build, inspect and preview expression banks
+other commands (fapplay COMMAND --help for each):
+  fapplay info FILE.fap [--json]          summarise a .fap stream
+  fapplay bank build|info|preview         build, inspect and preview expression banks
+  fapplay encode MESHES.npz -o anim.fap   turn a mesh sequence into a FAP stream
+  fapplay batch JOBS.yaml                 render many jobs from a YAML file
+  fapplay check FILE.fap --golden DIR     compare rendered frames with reference PNGs
+  fapplay eval                            compare the solvers on the built-in and ICT banks
 
 examples:
-  fapplay info samples/smile.fap
-  fapplay info samples/smile.fap --json
+  fapplay samples/smile.fap -o smile.mp4
+  fapplay samples/speech.fap -o speech.mp4 --audio speech.wav --size 1280x720
+  fapplay samples/blink_turn.fap -o turn.gif --size 320x240 --fps 12.5
+  fapplay samples/surprise.fap -o still.png --frames 30:31 --camera yaw=35
+  fapplay samples/visemes.fap -o frames/v_%04d.png --bank ict:ICT-FaceKit/FaceXModel
+  fapplay samples/smile.fap --no-video --export-meshes smile.npz
+  fapplay samples/smile.fap -o smile.mp4 --config configs/default.yaml --seed 3
 """
 
 
 def _setup_logging(verbosity: int) -> None:
-    level = logging.WARNING if verbosity < 0 else logging.INFO if verbosity == 0 else logging.DEBUG
-    if verbosity < 0:
-        level = logging.ERROR
+    # default: warnings only (the commands print their own one-line summary); -v: everything
+    level = logging.ERROR if verbosity < 0 else logging.WARNING if verbosity == 0 else logging.DEBUG
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("fapplay: %(message)s" if verbosity <= 0 else
                                            "fapplay: %(name)s: %(message)s"))
@@ -120,7 +128,7 @@ def _bank_build(args) -> int:
     recipes = args.recipes or (RIG if args.rig.startswith("dir:") else "default")
     bank = build_bank(rig, recipes)
     bank.save(args.output)
-    log.info("wrote %s: %d entries, %d vertices, %d feature points", args.output, bank.K, bank.V, bank.P)
+    _say(args, f"wrote {args.output}: {bank.K} entries, {bank.V} vertices, {bank.P} feature points")
     return 0
 
 
@@ -143,9 +151,12 @@ def _bank_info(args) -> int:
 def _bank_preview(args) -> int:
     from .face.preview import contact_sheet
 
-    w, h = _size(args.cell, "--cell")
-    contact_sheet(_load_bank(args.bank), args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
-    log.info("wrote %s", args.output)
+    from .config import parse_size
+
+    w, h = _flag(parse_size, args.cell, "--cell")
+    bank = _load_bank(args.bank)
+    contact_sheet(bank, args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
+    _say(args, f"wrote {args.output}: {bank.K} entries")
     return 0
 
 
@@ -155,29 +166,156 @@ def _load_bank(spec: str):
     return load_bank(spec)
 
 
-def _size(text: str, flag: str) -> tuple[int, int]:
-    from .errors import ConfigError
+# -- play (the main job) ----------------------------------------------------------------------------
+def play_parser() -> argparse.ArgumentParser:
+    """The parser of ``fapplay FILE.fap -o OUT [options]``."""
+    p = argparse.ArgumentParser(
+        prog="fapplay", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG_MAIN,
+        description="Play an MPEG-4 FAP stream on a face: each frame is solved against an expression bank "
+                    "(a genetic algorithm by default) and rendered offscreen. The output format follows the "
+                    "extension: .mp4, .gif, .png (one frame) or a pattern such as frames/f_%04d.png.")
+    p.add_argument("file", help=".fap file to play")
+    p.add_argument("-o", "--output", help="video or image to write (.mp4, .gif, .png, or a %%04d.png pattern)")
+    p.add_argument("--config", metavar="FILE.yaml", help="play options from YAML (keys mirror these flags; "
+                   "flags override the file)")
+    g = p.add_argument_group("face and solver")
+    g.add_argument("--bank", help=f"{BANK_HELP} [default]")
+    g.add_argument("--solver", help="ga (recommended GA), ga-paper (the paper's GA exactly), nnls (bounded least "
+                   "squares), rbf (bank-free baseline) [ga]")
+    g.add_argument("--solver-option", action="append", metavar="KEY=VALUE", dest="solver_option",
+                   help="a solver option, e.g. generations=150 or regions=on (repeatable)")
+    g.add_argument("--seed", type=int, help="random seed; fixes every random choice [0]")
+    g.add_argument("--masked", choices=("zero", "hold", "free"), help="what a FAP masked off in a frame means [zero]")
+    g = p.add_argument_group("timing")
+    g.add_argument("--fps", type=float, help="output frame rate; the stream is resampled by interpolating FAP "
+                   "values [the stream's]")
+    g.add_argument("--frames", metavar="START:END", help="render only these output frames (END exclusive)")
+    g.add_argument("--audio", metavar="FILE", help="audio to mux into the video (padded or trimmed to its length)")
+    g = p.add_argument_group("picture")
+    g.add_argument("--size", metavar="WxH", help="picture size, multiples of 16 [640x480]")
+    g.add_argument("--camera", metavar="yaw=D,pitch=D,distance=X,fov=D",
+                   help="camera angles in degrees (yaw>0 shows the face's left), distance in model units, field of view")
+    g.add_argument("--background", metavar="#RRGGBB", help="background colour")
+    g.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), help="antialiasing samples (quality vs speed) [0]")
+    g.add_argument("--gl", choices=("auto", "egl", "osmesa"), help="OpenGL platform [auto]")
+    g.add_argument("--crf", type=int, help="x264 quality, 0 (lossless) .. 51 [18]")
+    g.add_argument("--preset", help="x264 preset, ultrafast .. veryslow [veryfast]")
+    g = p.add_argument_group("output")
+    g.add_argument("--workers", type=int, help="render processes (0 = auto: what is fastest here)")
+    g.add_argument("--export-meshes", metavar="OUT.npz|OUT_%04d.obj", help="also write every frame's mesh")
+    g.add_argument("--no-video", action="store_true", help="write no video (with --export-meshes)")
+    g.add_argument("--strict", action="store_true", help="reject non-standard .fap syntax instead of warning")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    p.add_argument("--version", action="version", version=f"fapstream {__version__}")
+    _add_verbosity(p)
+    return p
+
+
+def _parse_kv(items: list[str] | None, flag: str) -> dict:
+    out = {}
+    for item in items or []:
+        for part in item.split(","):
+            k, sep, v = part.partition("=")
+            if not sep or not k.strip():
+                raise ConfigError(f"{flag}: expected KEY=VALUE, got {part!r}")
+            out[k.strip()] = _scalar(v.strip())
+    return out
+
+
+def _scalar(text: str):
+    import yaml
 
     try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise ConfigError(f"{flag}: expected WxH (e.g. 640x480), got {text!r}") from None
-    if w <= 0 or h <= 0 or w % 16 or h % 16:
-        raise ConfigError(f"{flag}: expected WxH with multiples of 16, got {text}")
-    return w, h
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
 
 
-SUBCOMMANDS: dict[str, tuple[Callable, Callable]] = {
+def play_options(args) -> "PlayOptions":
+    """PlayOptions from parsed flags over an optional --config file."""
+    from dataclasses import replace
+
+    from .config import SCHEMA, load_config, parse_background, parse_camera, parse_frames, parse_size
+    from .player import PlayOptions
+
+    opts = load_config(args.config) if args.config else PlayOptions()
+    ch = {}
+    for name in ("bank", "solver", "seed", "masked", "fps", "audio", "msaa", "gl", "crf", "preset", "workers",
+                 "export_meshes"):
+        v = getattr(args, name)
+        if v is not None:
+            ch[name] = v
+    if ch.get("workers") == 0:
+        ch["workers"] = None
+    if args.size:
+        ch["size"] = _flag(parse_size, args.size, "--size")
+    if args.frames:
+        ch["frames"] = _flag(parse_frames, args.frames, "--frames")
+    if args.camera:
+        ch["camera"] = {**opts.camera, **_flag(parse_camera, _parse_kv([args.camera], "--camera"), "--camera")}
+    if args.background:
+        ch["background"] = _flag(parse_background, args.background, "--background")
+    if args.solver_option:
+        ch["solver_options"] = {**opts.solver_options, **_parse_kv(args.solver_option, "--solver-option")}
+    if args.no_video:
+        ch["video"] = False
+    if args.strict:
+        ch["strict"] = True
+    if "preset" in ch:
+        SCHEMA["preset"][0](ch["preset"], _FlagWhere("--preset"))
+    if "crf" in ch:
+        SCHEMA["crf"][0](ch["crf"], _FlagWhere("--crf"))
+    return replace(opts, **ch)
+
+
+class _FlagWhere:
+    def __init__(self, flag):
+        self.flag = flag
+
+    def error(self, message):
+        return ConfigError(f"{self.flag}: {message}")
+
+
+def _flag(parse, value, flag):
+    return parse(value, _FlagWhere(flag))
+
+
+def _play_run(args) -> int:
+    from .player import play
+    from .progress import Progress
+
+    opts = play_options(args)
+    if opts.video and not args.output:
+        raise ConfigError("no output: give -o clip.mp4 (or --no-video with --export-meshes)")
+    progress = Progress(enabled=False if (args.no_progress or args.verbosity < 0) else None)
+    try:
+        res = play(args.file, args.output, opts, progress=progress)
+    finally:
+        progress.finish()
+    what = res.output or opts.export_meshes
+    _say(args, f"wrote {what}: {res.frames} frames ({res.frames / res.fps:.2f} s at {res.fps:g} fps) in "
+               f"{res.seconds['total']:.1f} s (solve {res.seconds.get('solve', 0.0):.1f} s, render "
+               f"{res.seconds.get('render', 0.0):.1f} s; {res.frames / max(res.seconds['total'], 1e-9):.1f} frames/s), "
+               f"solver {opts.solver}, bank {opts.bank}")
+    return 0
+
+
+def _say(args, text: str) -> None:
+    """The one-line summary of a command (not with --quiet)."""
+    if args.verbosity >= 0:
+        print(f"fapplay: {text}", file=sys.stderr)
+
+
+SUBCOMMANDS: dict[str, tuple[Callable, Callable | None]] = {
     "info": (_info_parser, _info_run),
     "bank": (_bank_parser, None),
 }
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser (subcommands)."""
-    p = argparse.ArgumentParser(prog="fapplay", description="MPEG-4 facial animation player.",
-                                epilog=EPILOG_MAIN, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"fapstream {__version__}")
+    """The parser of the subcommands (``fapplay COMMAND ...``)."""
+    p = argparse.ArgumentParser(prog="fapplay", formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog=EPILOG_MAIN)
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for make, run in SUBCOMMANDS.values():
         sp = make(sub)
@@ -189,11 +327,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``fapplay``; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    if getattr(args, "run", None) is None:
-        parser.print_help()
-        return 2
+    if argv and argv[0] in SUBCOMMANDS:
+        args = build_parser().parse_args(argv)
+    else:
+        args = play_parser().parse_args(argv)
+        args.run = _play_run
     _setup_logging(args.verbosity)
     try:
         return int(args.run(args) or 0)

@@ -44,11 +44,39 @@ def rigid_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (U @ np.diag([1.0, 1.0, d]) @ Vt).T
 
 
-def apply_pose(positions: np.ndarray, pivot: np.ndarray, head: np.ndarray, eyes: np.ndarray | None = None,
-               eye_vertices: dict | None = None, eye_centres: dict | None = None) -> np.ndarray:
-    """Rotate eyeballs about their centres, then the whole head about the pivot; returns new (V, 3).
+def neck_weights(positions: np.ndarray, pivot: np.ndarray, scale: float) -> np.ndarray:
+    """(V,) share of the head rotation each vertex follows: 1 on the head, easing to 0 down the neck.
 
-    ``head``: (3,) pitch, yaw, roll; ``eyes``: (2, 2) [left, right] x [yaw, pitch], radians.
+    The head turns on the top of the spine; the skin of the neck follows less the lower it is, so
+    the shoulders of a bust stay put. Full rotation down to 0.3 ``scale`` below the pivot, none from
+    1.3 ``scale`` below (``scale``: the eye separation ES0).
+    """
+    depth = (pivot[1] - positions[:, 1]) / scale
+    t = np.clip((depth - 0.3) / 1.0, 0.0, 1.0)
+    return 1.0 - t * t * (3.0 - 2.0 * t)
+
+
+def _axis_angle(R: np.ndarray) -> tuple[np.ndarray, float]:
+    angle = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    if angle < 1e-12:
+        return np.array([0.0, 0.0, 1.0]), 0.0
+    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]]) / (2.0 * np.sin(angle))
+    return axis / np.linalg.norm(axis), angle
+
+
+def _rotate_partial(points: np.ndarray, axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rotate each point (N, 3) about ``axis`` (through the origin) by its own angle (N,) (Rodrigues)."""
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    return points * c + np.cross(axis, points) * s + axis * (points @ axis)[:, None] * (1.0 - c)
+
+
+def apply_pose(positions: np.ndarray, pivot: np.ndarray, head: np.ndarray, eyes: np.ndarray | None = None,
+               eye_vertices: dict | None = None, eye_centres: dict | None = None,
+               follow: np.ndarray | None = None) -> np.ndarray:
+    """Rotate eyeballs about their centres, then the head about the pivot; returns new (V, 3).
+
+    ``head``: (3,) pitch, yaw, roll; ``eyes``: (2, 2) [left, right] x [yaw, pitch], radians;
+    ``follow``: (V,) share of the head rotation per vertex (:func:`neck_weights`; None = all of it).
     """
     out = np.array(positions, dtype=np.float64, copy=True)
     if eyes is not None and eye_vertices:
@@ -59,5 +87,12 @@ def apply_pose(positions: np.ndarray, pivot: np.ndarray, head: np.ndarray, eyes:
                 out[idx] = (out[idx] - c) @ eye_rotation(eyes[row, 0], eyes[row, 1]).T + c
     if np.any(head):
         R = rotation_matrix(*head)
-        out = (out - pivot) @ R.T + pivot
+        if follow is None:
+            return (out - pivot) @ R.T + pivot
+        full = follow >= 1.0
+        part = (follow > 0.0) & ~full
+        out[full] = (out[full] - pivot) @ R.T + pivot
+        if part.any():
+            axis, angle = _axis_angle(R)
+            out[part] = _rotate_partial(out[part] - pivot, axis, angle * follow[part]) + pivot
     return out

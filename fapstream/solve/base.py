@@ -168,11 +168,16 @@ def register(cls: type[Solver]) -> type[Solver]:
     return cls
 
 
+def solver_names() -> list[str]:
+    """Names of every solver (importing their modules registers them)."""
+    from . import ga, ga_paper, lsq, rbf  # noqa: F401
+
+    return sorted(SOLVERS)
+
+
 def make_solver(name: str, bank: Bank, seed: int = 0, **options) -> Solver:
     """A solver by name (``ga``, ``ga-paper``, ``nnls``, ``rbf``) with its options."""
-    from . import ga, ga_paper, lsq, rbf  # noqa: F401  (registers the solvers)
-
-    if name not in SOLVERS:
+    if name not in solver_names():
         raise ConfigError(f"unknown solver {name!r} (expected one of {', '.join(sorted(SOLVERS))})")
     try:
         return SOLVERS[name](bank, seed=seed, **options)

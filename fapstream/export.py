@@ -1,0 +1,67 @@
+"""Exporting every frame's mesh: an ``.npz`` (``positions`` F x V x 3 float32 in the bank's vertex
+order, ``faces``, ``fps``) or a numbered OBJ sequence (``out_%04d.obj``), for Blender and evaluation
+scripts. Written frame by frame (memory does not grow with the clip) and atomically."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import zipfile
+
+import numpy as np
+
+from .atomic import atomic_path
+from .errors import ConfigError
+from .face.bank import Bank
+from .face.meshio import write_obj
+
+
+def check_mesh_target(target: str) -> str:
+    """Return the export kind ("npz" or "obj") of a target path, or raise ConfigError."""
+    if target.endswith(".npz"):
+        return "npz"
+    if target.endswith(".obj"):
+        if "%" not in target:
+            raise ConfigError(f"{target}: an OBJ export needs a frame-number pattern such as out_%04d.obj")
+        try:
+            target % 0
+        except (TypeError, ValueError):
+            raise ConfigError(f"{target}: the pattern must hold one integer field such as %04d") from None
+        return "obj"
+    raise ConfigError(f"{target}: mesh export writes .npz or an OBJ pattern (out_%04d.obj)")
+
+
+def export_meshes(source, bank: Bank, target: str, fps: float) -> int:
+    """Write every frame of ``source`` (``positions(i)``) to ``target``; returns the frame count."""
+    kind = check_mesh_target(target)
+    n = len(source)
+    if kind == "npz":
+        with atomic_path(target) as tmp:
+            with tempfile.TemporaryDirectory(dir=os.path.dirname(os.path.abspath(target))) as work:
+                pos_path = os.path.join(work, "positions.npy")
+                mm = np.lib.format.open_memmap(pos_path, mode="w+", dtype=np.float32, shape=(n, bank.V, 3))
+                for i in range(n):
+                    mm[i] = source.positions(i)
+                mm.flush()
+                del mm
+                with zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
+                    z.write(pos_path, "positions.npy")
+                    for name, arr in (("faces", bank.faces.astype(np.int32)), ("fps", np.array(float(fps))),
+                                      ("neutral", bank.neutral.astype(np.float32))):
+                        with z.open(f"{name}.npy", "w") as fh:
+                            np.lib.format.write_array(fh, np.asarray(arr))
+        return n
+    folder = os.path.dirname(os.path.abspath(target))
+    staging = tempfile.mkdtemp(prefix=".fapstream-obj-", dir=folder)
+    try:
+        names = []
+        for i in range(n):
+            name = os.path.basename(target % i)
+            write_obj(os.path.join(staging, name), source.positions(i), bank.faces)
+            names.append(name)
+        for name in names:
+            os.replace(os.path.join(staging, name), os.path.join(folder, name))
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return n
