@@ -306,9 +306,36 @@ def _say(args, text: str) -> None:
         print(f"fapplay: {text}", file=sys.stderr)
 
 
+# -- encode ----------------------------------------------------------------------------------------
+def _encode_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("encode", help="turn a mesh sequence into a FAP stream",
+                       description="Encode a mesh sequence on a bank's topology as a standard FAP 2.1 stream: each "
+                                   "linear FAP is its feature point's displacement along the FAP's axis in FAPU; head "
+                                   "and eyeball rotations are estimated from the rigid motion.",
+                       epilog="examples:\n  fapplay smile.fap --no-video --export-meshes smile.npz\n"
+                              "  fapplay encode smile.npz --bank default -o smile_again.fap",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("meshes", help=".npz with positions (frames x vertices x 3) and optionally fps")
+    p.add_argument("--bank", default="default", help=BANK_HELP + " [default]")
+    p.add_argument("-o", "--output", required=True, help=".fap file to write")
+    p.add_argument("--fps", type=float, help="frame rate [the file's fps, else 25]")
+    p.add_argument("--no-rotations", action="store_true", help="do not estimate head/eye rotations")
+    _add_verbosity(p)
+    return p
+
+
+def _encode_run(args) -> int:
+    from .encode import encode_file
+
+    n = encode_file(args.meshes, _load_bank(args.bank), args.output, fps=args.fps, rotations=not args.no_rotations)
+    _say(args, f"wrote {args.output}: {n} frames")
+    return 0
+
+
 SUBCOMMANDS: dict[str, tuple[Callable, Callable | None]] = {
     "info": (_info_parser, _info_run),
     "bank": (_bank_parser, None),
+    "encode": (_encode_parser, _encode_run),
 }
 
 

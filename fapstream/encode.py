@@ -8,10 +8,12 @@ bank's pivot), written as head pitch/yaw/roll, and removed before the FP displac
 
 from __future__ import annotations
 
+from typing import Iterator
+
 import numpy as np
 
 from .face.bank import Bank
-from .face.pose import head_angles, rigid_rotation, rotation_matrix
+from .face.pose import head_angles, neck_weights, rigid_rotation, rotation_matrix
 from .mpeg4.fapfile import FapFrame
 from .mpeg4.faps import FAPS, LINEAR
 from .mpeg4.fapu import AU_RAD
@@ -27,13 +29,15 @@ class FapEncoder:
         self._rows = np.array([index[f.fp] for f in self.faps], np.intp)
         self._dirs = np.array([f.direction for f in self.faps], float)
         self._units = np.array([bank.fapu.unit(f.unit) for f in self.faps])
+        self._unidirectional = np.array([not f.bidirectional for f in self.faps], bool)
         self.rotations = rotations
         self.rigid = rigid_vertices if rigid_vertices is not None else default_rigid_vertices(bank)
 
     def fap_values(self, disp_fp: np.ndarray) -> dict[int, float]:
         """FAP values (whole FAPU) of FP displacements ``disp_fp`` (P, 3), model units."""
-        v = np.einsum("fc,fc->f", disp_fp[self._rows], self._dirs) / self._units
-        return {f.number: float(np.round(x)) for f, x in zip(self.faps, v)}
+        v = np.round(np.einsum("fc,fc->f", disp_fp[self._rows], self._dirs) / self._units)
+        v[self._unidirectional] = np.maximum(v[self._unidirectional], 0.0)  # a U FAP has no negative motion
+        return {f.number: float(x) for f, x in zip(self.faps, v)}
 
     def frame(self, number: int, positions: np.ndarray) -> FapFrame:
         """One FAP frame from vertex positions (V, 3)."""
@@ -48,14 +52,58 @@ class FapEncoder:
                 pivot = self.bank.pivot if self.bank.pivot is not None else self.bank.neutral.mean(axis=0)
                 pos = (pos - pivot) @ R + pivot
                 values.update({num: float(a) for num, a in zip((48, 49, 50), angles)})
+        if self.rotations and self.bank.eye_vertices:
+            for side, (yaw_fap, pitch_fap) in (("L", (23, 25)), ("R", (24, 26))):
+                idx = self.bank.eye_vertices.get(side)
+                if idx is None or len(idx) < 3:
+                    continue
+                E = rigid_rotation(self.bank.neutral[idx], pos[idx])
+                pitch, yaw, _ = head_angles(E)
+                y, p = np.round(yaw / AU_RAD), np.round(pitch / AU_RAD)
+                if y or p:
+                    values[yaw_fap], values[pitch_fap] = float(y), float(p)
         disp = pos[self.bank.fp_vertex] - self.bank.fp_neutral
         values.update(self.fap_values(disp))
         return FapFrame.from_values(number, values)
 
+    def frames(self, positions) -> "Iterator[FapFrame]":
+        """FAP frames of a sequence of vertex positions (F, V, 3), numbered from 0."""
+        for i, p in enumerate(positions):
+            yield self.frame(i, p)
+
+
+def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, rotations: bool = True) -> int:
+    """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file."""
+    import os
+
+    from .errors import FapstreamError
+    from .mpeg4.fapfile import write_fap
+
+    if not os.path.isfile(meshes):
+        raise FapstreamError(f"{meshes}: no such mesh file")
+    try:
+        z = np.load(meshes, mmap_mode="r", allow_pickle=False)
+    except Exception as e:
+        raise FapstreamError(f"{meshes}: not a readable .npz ({e})") from None
+    with z:
+        if "positions" not in z:
+            raise FapstreamError(f"{meshes}: expected an array 'positions' (frames x vertices x 3)")
+        pos = z["positions"]
+        if pos.ndim != 3 or pos.shape[1:] != (bank.V, 3):
+            raise FapstreamError(f"{meshes}: positions are {pos.shape}; the bank {bank.name!r} needs "
+                                 f"(frames, {bank.V}, 3) in its vertex order")
+        if fps is None:
+            fps = float(z["fps"]) if "fps" in z else 25.0
+        enc = FapEncoder(bank, rotations=rotations)
+        return write_fap(output, enc.frames(np.asarray(pos[i]) for i in range(len(pos))), fps,
+                         name=os.path.basename(output), nframes=len(pos))
+
 
 def default_rigid_vertices(bank: Bank) -> np.ndarray:
-    """Vertices that move only with the head: skin far above the mouth and behind the face, else all."""
-    keep = np.ones(bank.V, bool)
+    """Vertices that move only with the head: no bank entry moves them and they follow the head
+    rotation fully (not the neck below the pivot); the skull, in practice."""
+    pivot = bank.pivot if bank.pivot is not None else bank.neutral.mean(axis=0)
+    keep = neck_weights(bank.neutral, pivot, bank.fapu.ES0) >= 1.0
     for idx in bank.eye_vertices.values():
         keep[idx] = False
     moved = np.abs(bank.disp).max(axis=0).max(axis=1) if bank.K else np.zeros(bank.V)

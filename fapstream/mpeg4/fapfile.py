@@ -7,14 +7,13 @@ for FAP 1 viseme, six for FAP 2 expression, one number for every other FAP, in F
 The reader accepts every variant real files use (comments anywhere, versions 2.0-2.2, names with
 spaces, CRLF, TABs, 69-flag masks, the one-field FAP 1 of some writers, float values, frame numbers
 from 0 or 1, gaps, masks changing per frame) and streams: frames are parsed one at a time. Anything
-non-standard it accepts is reported once in ``FapReader.warnings``; ``strict=True`` rejects it
+non-standard it accepts is reported once in ``FapReader.warnings`` (not logged: callers show them); ``strict=True`` rejects it
 instead. Every problem raises :class:`~fapstream.errors.FapFormatError` naming file and line.
 """
 
 from __future__ import annotations
 
 import io
-import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -24,8 +23,6 @@ import numpy as np
 
 from ..errors import FapFormatError
 from .faps import FAPS, N_FAPS
-
-log = logging.getLogger(__name__)
 
 KNOWN_VERSIONS = ("2.0", "2.1", "2.2")
 VISEME_RANGE = (0, 14)
@@ -156,9 +153,8 @@ class FapReader:
             raise FapFormatError(self.path, line, message, "standard .fap syntax (strict mode)")
         if key not in self._warned:
             self._warned.add(key)
-            text = f"{self.path}:{line}: {message}"
-            self.warnings.append(text)
-            log.warning(text)
+            # collected, not logged: the caller decides how to show them (and a file read twice warns once)
+            self.warnings.append(f"{self.path}:{line}: {message}")
 
     def _next_line(self) -> list[str] | None:
         """Tokens of the next line that is neither blank nor a comment, or None at end of file."""
