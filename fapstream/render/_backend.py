@@ -20,6 +20,8 @@ pyrender = load_pyrender(selected_platform())
 
 from OpenGL import GL  # noqa: E402  (after the platform choice, on purpose)
 
+SHADER_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "shaders")
+
 
 def create_context(platform: str, width: int, height: int):
     """Create, initialise and make current a pyrender offscreen platform object (EGL or OSMesa)."""
@@ -54,17 +56,70 @@ def gl_info() -> dict[str, str]:
             "max_samples": str(int(GL.glGetIntegerv(GL.GL_MAX_SAMPLES)))}
 
 
-class LeanRenderer(pyrender.Renderer):
-    """pyrender's forward renderer with a configurable sample count and colour-only read-back.
+class ProgramCache(pyrender.shader_program.ShaderProgramCache):
+    """pyrender's shader cache, keyed without the GL context.
 
-    pyrender always renders 4x multisampled and reads back depth too (converting it to metres in numpy);
-    for video frames only colour matters, and MSAA costs llvmpipe a large share of each frame.
+    pyrender keys programs by ``OpenGL.contextdata.getContext()``, which on OSMesa is a new pointer object on
+    every call and never equal to the last one: every frame compiled (and leaked) fresh programs, about
+    1 MB and several milliseconds per part. A cache belongs to one renderer and so to one context.
     """
 
-    def __init__(self, width: int, height: int, msaa: int):
+    def __init__(self, shader_dir=None):
+        super().__init__(shader_dir=shader_dir)
+        self._by_key = {}
+
+    def get_program(self, vertex_shader, fragment_shader, geometry_shader=None, defines=None):
+        """The compiled program for these shader files and defines (compiled on first use)."""
+        key = (vertex_shader, fragment_shader, geometry_shader, tuple(sorted((defines or {}).items())))
+        program = self._by_key.get(key)
+        if program is None:
+            program = super().get_program(vertex_shader, fragment_shader, geometry_shader, defines)
+            self._by_key[key] = program
+        return program
+
+    def clear(self):
+        """Delete every program."""
+        super().clear()
+        self._by_key = {}
+
+
+class LeanRenderer(pyrender.Renderer):
+    """pyrender's forward renderer with a configurable sample count, colour-only read-back and lean shaders.
+
+    pyrender always renders 4x multisampled and reads back depth too (converting it to metres in numpy);
+    for video frames only colour matters, and MSAA costs llvmpipe a large share of each frame. With
+    ``shading="fast"`` the mesh shaders come from ``shaders/`` beside this file (directional Blinn-Phong),
+    ``"pbr"`` keeps pyrender's Cook-Torrance shaders.
+    """
+
+    def __init__(self, width: int, height: int, msaa: int, shading: str = "fast"):
         super().__init__(width, height)
         self._msaa = int(msaa)
+        self._lean_shaders = shading == "fast"
+        self.n_directional_lights = 0  # set by the owner once the scene's lights are known
+        self._program_cache = ProgramCache(shader_dir=SHADER_DIR if shading == "fast" else None)
         self._pixels = np.empty((height, width, 3), np.uint8)  # read-back target, bottom row first
+
+    def _compute_max_n_lights(self, flags):
+        # the lean shader is compiled for exactly the scene's directional lights (see shaders/mesh.frag)
+        if self._lean_shaders:
+            return [max(1, self.n_directional_lights), 0, 0]
+        return super()._compute_max_n_lights(flags)
+
+    def _bind_lighting(self, scene, program, node, flags):
+        # pyrender walks scene.light_nodes, a set whose order changes from process to process; the shader
+        # sums lights in that order, so float rounding made frames differ between runs. Bind them by name.
+        lights = sorted(scene.directional_light_nodes, key=lambda n: n.name or "")
+        lights = lights[:self._compute_max_n_lights(flags)[0]]
+        program.set_uniform("ambient_light", scene.ambient_light)
+        program.set_uniform("n_directional_lights", len(lights))
+        program.set_uniform("n_spot_lights", 0)
+        program.set_uniform("n_point_lights", 0)
+        for i, n in enumerate(lights):
+            b = f"directional_lights[{i}]."
+            program.set_uniform(b + "direction", -scene.get_pose(n)[:3, 2])
+            program.set_uniform(b + "color", n.light.color)
+            program.set_uniform(b + "intensity", n.light.intensity)
 
     def _configure_main_framebuffer(self):
         w, h = self.viewport_width, self.viewport_height

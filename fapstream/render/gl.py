@@ -162,6 +162,54 @@ def probe(platform: str) -> str | None:
     return None
 
 
+def _decide(name: str) -> tuple[str, str]:
+    """The platform ``name`` ('auto' or explicit) resolves to in this process, and why; commits nothing."""
+    env = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower() or None
+    bound = _opengl_bound_platform()
+    if name != "auto":
+        if bound is not None and bound != name:
+            raise RenderError(f"gl={name!r} requested, but OpenGL is already bound to {bound!r} in this process")
+        if env is not None and env != name and bound is None:
+            log.warning("gl=%s overrides PYOPENGL_PLATFORM=%s from the environment", name, env)
+        reason = probe(name) if bound is None else None
+        if reason is not None:
+            raise RenderError(f"GL platform {name!r} does not work here: {reason}")
+        return name, "requested"
+    if bound is not None:
+        if bound == "other":
+            raise RenderError("OpenGL was imported before fapstream.render chose a GL platform and is bound to a "
+                              "windowing platform; import fapstream.render first or set PYOPENGL_PLATFORM=egl|osmesa")
+        return bound, "OpenGL was already imported with it"
+    if env is not None:
+        if env not in PLATFORMS:
+            raise RenderError(f"PYOPENGL_PLATFORM={env!r} is set, but fapstream renders only with "
+                              f"{' or '.join(PLATFORMS)}")
+        return env, "PYOPENGL_PLATFORM is set"
+    reasons = {}
+    for candidate in PLATFORMS:
+        reason = probe(candidate)
+        if reason is None:
+            why = "probed" if not reasons else f"probed; {', '.join(reasons)} unavailable"
+            return candidate, why
+        reasons[candidate] = reason
+        log.info("GL platform %s unavailable: %s", candidate, reason)
+    tried = "; ".join(f"{k}: {v}" for k, v in reasons.items())
+    raise RenderError(f"no offscreen GL platform works (tried {tried}); install Mesa's EGL "
+                      "(libegl1, libgl1-mesa-dri) or OSMesa (libosmesa6)")
+
+
+def resolve_platform(requested: str | None = "auto") -> str:
+    """The platform :func:`select_platform` would use for ``requested``, without committing this process."""
+    name = _normalise(requested)
+    with _lock:
+        if _selected is not None:
+            if name in ("auto", _selected):
+                return _selected
+            raise RenderError(f"GL platform {_selected!r} is already initialised in this process; "
+                              f"cannot switch to {name!r} (render in a new process instead)")
+        return _decide(name)[0]
+
+
 def select_platform(requested: str | None = "auto") -> str:
     """Commit this process to a GL platform ('auto', 'egl' or 'osmesa') and return the one in use."""
     global _selected
@@ -172,43 +220,7 @@ def select_platform(requested: str | None = "auto") -> str:
                 return _selected
             raise RenderError(f"GL platform {_selected!r} is already initialised in this process; "
                               f"cannot switch to {name!r} (render in a new process instead)")
-        env = os.environ.get("PYOPENGL_PLATFORM", "").strip().lower() or None
-        bound = _opengl_bound_platform()
-        if name == "auto":
-            if bound is not None:
-                if bound == "other":
-                    raise RenderError("OpenGL was imported before fapstream.render chose a GL platform and is bound "
-                                      "to a windowing platform; import fapstream.render first or set "
-                                      "PYOPENGL_PLATFORM=egl|osmesa")
-                chosen, why = bound, "OpenGL was already imported with it"
-            elif env is not None:
-                if env not in PLATFORMS:
-                    raise RenderError(f"PYOPENGL_PLATFORM={env!r} is set, but fapstream renders only with "
-                                      f"{' or '.join(PLATFORMS)}")
-                chosen, why = env, "PYOPENGL_PLATFORM is set"
-            else:
-                reasons = {}
-                for candidate in PLATFORMS:
-                    reason = probe(candidate)
-                    if reason is None:
-                        break
-                    reasons[candidate] = reason
-                    log.info("GL platform %s unavailable: %s", candidate, reason)
-                else:
-                    tried = "; ".join(f"{k}: {v}" for k, v in reasons.items())
-                    raise RenderError(f"no offscreen GL platform works (tried {tried}); install Mesa's EGL "
-                                      "(libegl1, libgl1-mesa-dri) or OSMesa (libosmesa6)")
-                chosen = candidate
-                why = "probed" if not reasons else f"probed; {', '.join(reasons)} unavailable"
-        else:
-            if bound is not None and bound != name:
-                raise RenderError(f"gl={name!r} requested, but OpenGL is already bound to {bound!r} in this process")
-            if env is not None and env != name and bound is None:
-                log.warning("gl=%s overrides PYOPENGL_PLATFORM=%s from the environment", name, env)
-            reason = probe(name) if bound is None else None
-            if reason is not None:
-                raise RenderError(f"GL platform {name!r} does not work here: {reason}")
-            chosen, why = name, "requested"
+        chosen, why = _decide(name)
         os.environ["PYOPENGL_PLATFORM"] = chosen
         _selected = chosen
     log.info("GL platform: %s (%s)", chosen, why)

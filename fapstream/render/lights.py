@@ -32,8 +32,8 @@ def _unit(v) -> tuple[float, float, float]:
 # head from the background.
 PRESETS: dict[str, tuple[DirectionalLightSpec, ...]] = {
     "three-point": (
-        DirectionalLightSpec("key", _unit((-0.62, 0.55, 0.78)), (1.0, 0.96, 0.90), 3.2),
-        DirectionalLightSpec("fill", _unit((0.75, 0.05, 0.66)), (0.88, 0.93, 1.0), 1.1),
+        DirectionalLightSpec("key", _unit((-0.80, 0.60, 0.62)), (1.0, 0.96, 0.90), 4.2),
+        DirectionalLightSpec("fill", _unit((0.75, -0.05, 0.66)), (0.88, 0.93, 1.0), 0.8),
         DirectionalLightSpec("rim", _unit((0.45, 0.70, -0.75)), (1.0, 1.0, 1.0), 2.4),
     ),
     "headlight": (DirectionalLightSpec("head", (0.0, 0.0, 1.0), (1.0, 1.0, 1.0), 3.0),),

@@ -46,7 +46,7 @@ def srgb_to_linear(c: float) -> float:
 
 
 DEFAULT_MATERIALS: dict[str, Material] = {
-    "skin": Material((0.86, 0.66, 0.56), roughness=0.62),
+    "skin": Material((0.84, 0.66, 0.57), roughness=0.62),
     "lips": Material((0.74, 0.42, 0.42), roughness=0.45),
     "brows": Material((0.30, 0.22, 0.16), roughness=0.85),
     "sclera": Material((0.93, 0.91, 0.88), roughness=0.30),
@@ -55,9 +55,9 @@ DEFAULT_MATERIALS: dict[str, Material] = {
     # an opaque cornea would cover the iris; a transparency pass is not worth its cost for a glint
     "cornea": Material((0.95, 0.95, 0.95), roughness=0.05, visible=False),
     "teeth": Material((0.92, 0.89, 0.80), roughness=0.35),
-    "gums": Material((0.80, 0.45, 0.47), roughness=0.50),
-    "tongue": Material((0.76, 0.40, 0.42), roughness=0.45),
-    "mouth": Material((0.20, 0.07, 0.07), roughness=0.90),  # mouth interior: dark, so the cavity reads as depth
+    "gums": Material((0.86, 0.55, 0.56), roughness=0.50),
+    "tongue": Material((0.72, 0.36, 0.40), roughness=0.45),
+    "mouth": Material((0.16, 0.04, 0.05), roughness=0.90),  # mouth interior: dark, so the cavity reads as depth
     "lashes": Material((0.08, 0.06, 0.05), roughness=0.80),
     "hair": Material((0.24, 0.16, 0.10), roughness=0.70),
 }

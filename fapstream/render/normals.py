@@ -31,6 +31,7 @@ class VertexNormals:
         if faces.size and (faces.min() < 0 or faces.max() >= n_vertices):
             raise ConfigError(f"face indices must be in 0..{n_vertices - 1}")
         self.faces = np.ascontiguousarray(faces, dtype=np.int64)  # (T, 3)
+        self._corner_major = np.ascontiguousarray(self.faces.T).ravel()  # (3T,): all first corners, then ...
         self.n_vertices = int(n_vertices)
         self.weighting = weighting
         self.rows = np.arange(n_vertices) if rows is None else np.asarray(rows, dtype=np.int64)  # (R,)
@@ -53,39 +54,47 @@ class VertexNormals:
             self._corner_face = corner_face
 
     def __call__(self, positions: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """(R, 3) float32 unit normals for (V, 3) positions; vertices with no area get (0, 0, 1)."""
+        """(R, 3) float32 unit normals for (V, 3) positions (into ``out`` if given); area-less vertices get +z."""
         p = np.asarray(positions, dtype=np.float32)
         if p.shape != (self.n_vertices, 3):
             raise ConfigError(f"positions must be ({self.n_vertices}, 3), got {p.shape}")
-        f = self.faces
-        p0 = p[f[:, 0]]
-        e1 = p[f[:, 1]] - p0
-        e2 = p[f[:, 2]] - p0
-        fn = np.cross(e1, e2)  # (T, 3): length is twice the triangle's area
+        # np.take is several times faster than fancy indexing for row gathers; corner-major order keeps each
+        # corner's (T, 3) block contiguous, which makes the edge subtractions cheap too
+        corners = np.take(p, self._corner_major, axis=0).reshape(3, -1, 3)  # (corner, T, xyz)
+        e1 = corners[1] - corners[0]
+        e2 = corners[2] - corners[0]
+        # cross product per component: (3, T), each row contiguous for the sparse products below
+        fn = np.empty((3, len(e1)), np.float32)
+        np.subtract(e1[:, 1] * e2[:, 2], e1[:, 2] * e2[:, 1], out=fn[0])
+        np.subtract(e1[:, 2] * e2[:, 0], e1[:, 0] * e2[:, 2], out=fn[1])
+        np.subtract(e1[:, 0] * e2[:, 1], e1[:, 1] * e2[:, 0], out=fn[2])  # length: twice the triangle's area
         if self.weighting == "area":
-            n = self._m @ fn
+            m = self._m
+            n = [m @ fn[k] for k in range(3)]  # three sparse mat-vecs beat one mat-mat with (T, 3)
         else:
-            n = self._angle_weighted(p, fn)
-        length = np.sqrt(np.einsum("ij,ij->i", n, n))
+            n = self._angle_weighted(corners, fn)
+        length = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
         bad = length < 1e-30
         if bad.any():
-            n[bad] = (0.0, 0.0, 1.0)
             length[bad] = 1.0
+            n[2] = n[2].copy()
+            n[2][bad] = 1.0
         if out is None:
-            return (n / length[:, None]).astype(np.float32, copy=False)
-        np.divide(n, length[:, None], out=out)
+            out = np.empty((len(length), 3), np.float32)
+        inv = 1.0 / length
+        for k in range(3):
+            np.multiply(n[k], inv, out=out[:, k])
         return out
 
-    def _angle_weighted(self, p: np.ndarray, fn: np.ndarray) -> np.ndarray:
-        f = self.faces
-        corners = p[f]  # (T, 3, 3)
+    def _angle_weighted(self, corners: np.ndarray, fn: np.ndarray) -> list[np.ndarray]:
+        corners = corners.transpose(1, 0, 2)  # (T, corner, xyz)
         a = np.roll(corners, -1, axis=1) - corners  # edge to the next corner
         b = np.roll(corners, 1, axis=1) - corners  # edge to the previous corner
         cos = np.einsum("tki,tki->tk", a, b)
         sin = np.linalg.norm(np.cross(a, b), axis=2)
         angle = np.arctan2(sin, cos).astype(np.float32).ravel()  # (3T,)
-        fl = np.linalg.norm(fn, axis=1)
-        unit = fn / np.where(fl > 0, fl, 1.0)[:, None]
+        fl = np.sqrt(fn[0] * fn[0] + fn[1] * fn[1] + fn[2] * fn[2])
+        unit = fn / np.where(fl > 0, fl, 1.0)  # (3, T)
         m = self._m.copy()
         m.data = angle[self._data_corner]
-        return m @ unit[self._corner_face]
+        return [m @ np.ascontiguousarray(unit[k][self._corner_face]) for k in range(3)]

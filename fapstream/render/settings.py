@@ -10,6 +10,7 @@ from .gl import CHOICES as GL_CHOICES
 SIZE_MULTIPLE = 16  # libx264 + yuv420p want even sizes; 16 keeps macroblocks whole, so nothing rescales
 MSAA_CHOICES = (0, 2, 4, 8)
 LIGHT_PRESETS = ("three-point", "headlight")
+SHADINGS = ("fast", "pbr")
 
 
 def check_size(width: int, height: int) -> tuple[int, int]:
@@ -66,8 +67,9 @@ class RenderSettings:
     camera: CameraSettings = field(default_factory=CameraSettings)
     lights: str = "three-point"  # or "headlight" (one light at the camera)
     light_intensity: float = 1.0  # scales every light of the preset
-    ambient: float = 0.06  # flat ambient term, linear units
+    ambient: float = 0.05  # flat ambient term, linear units
     materials: dict | None = None  # part name -> Material or dict of Material fields, overriding the defaults
+    shading: str = "fast"  # "fast": lean Blinn-Phong shaders (default); "pbr": pyrender's own, several times slower
     normals: str = "area"  # vertex-normal weighting: "area" or "angle"
     cull_back_faces: bool = True  # skip triangles facing away; the mesh must be wound counter-clockwise outward
 
@@ -93,6 +95,8 @@ class RenderSettings:
             raise ConfigError(f"render.lights: {self.lights!r}; choose one of {', '.join(LIGHT_PRESETS)}")
         if not float(self.light_intensity) >= 0 or not float(self.ambient) >= 0:
             raise ConfigError("render.light_intensity and render.ambient must be non-negative")
+        if self.shading not in SHADINGS:
+            raise ConfigError(f"render.shading: {self.shading!r}; choose one of {', '.join(SHADINGS)}")
         from .normals import WEIGHTINGS
 
         if self.normals not in WEIGHTINGS:
