@@ -332,7 +332,36 @@ def _encode_run(args) -> int:
     return 0
 
 
+# -- eval ------------------------------------------------------------------------------------------
+def _eval_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("eval", help="compare the solvers on banks with known ground truth",
+                       description="Compare the solvers: leave-one-out on each bank, a ground-truth sequence "
+                                   "(accuracy and jitter), warm start, seconds per frame; for each rig, a rig bank "
+                                   "(one entry per unit) and a key-expression bank. Targets are FAP-encoded.",
+                       epilog="examples:\n  fapplay eval\n  fapplay eval --rig default --rig ict:ICT-FaceKit/FaceXModel "
+                              "--json eval.json --plot fitness.png",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--rig", action="append", help="rig to evaluate (repeatable) [default]")
+    p.add_argument("--frames", type=int, default=120, help="length of the ground-truth sequence [120]")
+    p.add_argument("--seed", type=int, default=0, help="random seed [0]")
+    p.add_argument("--no-loo", action="store_true", help="skip leave-one-out")
+    p.add_argument("--json", help="write the results as JSON")
+    p.add_argument("--plot", help="write the GA fitness-over-generations plot (PNG)")
+    _add_verbosity(p)
+    return p
+
+
+def _eval_run(args) -> int:
+    from .solve.evaluate import run_evaluation
+
+    _, text = run_evaluation(args.rig or ["default"], frames=args.frames, seed=args.seed, loo=not args.no_loo,
+                             json_path=args.json, plot_path=args.plot)
+    print(text)
+    return 0
+
+
 SUBCOMMANDS: dict[str, tuple[Callable, Callable | None]] = {
+    "eval": (_eval_parser, _eval_run),
     "info": (_info_parser, _info_run),
     "bank": (_bank_parser, None),
     "encode": (_encode_parser, _encode_run),

@@ -251,3 +251,48 @@ def plot_history(histories: dict, path: str, title: str = "GA fitness over gener
     dr.text((W // 2 - 60, H - 20), "generation", fill="black")
     dr.text((m + 6, m // 2 + 6), "best fitness (mean cos)", fill="black")
     img.save(path)
+
+
+def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: bool = True,
+                   json_path: str | None = None, plot_path: str | None = None) -> tuple[dict, str]:
+    """The whole evaluation on each rig's two banks (rig units, key expressions); returns (data, text)."""
+    import json
+
+    from ..face.bank import build_bank
+    from ..face.sources import load_rig
+
+    data: dict = {"frames": frames, "seed": seed, "rigs": {}}
+    text = []
+    for spec in rig_specs:
+        rig = load_rig(spec)
+        rb, kb = build_bank(rig, "rig"), build_bank(rig, "default")
+        truth = truth_sequence(rb, kb, frames, seed)
+        entry = {}
+        for kind, bank in (("rig bank", rb), ("key-expression bank", kb)):
+            title = f"{rig.name}: {kind} (K={bank.K}, V={bank.V}, P={bank.P})"
+            part = {}
+            if loo:
+                rows = leave_one_out(bank, seed=seed)
+                part["leave_one_out"] = [r.as_dict() for r in rows]
+                text.append(format_table(rows, f"{title}: leave-one-out"))
+            rows = sequence_eval(bank, truth, seed=seed)
+            part["sequence"] = [r.as_dict() for r in rows]
+            text.append(format_table(rows, f"{title}: {frames}-frame sequence, jitter relative to the truth's"))
+            rows = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed)
+            part["warm_start"] = [r.as_dict() for r in rows]
+            text.append(format_table(rows, f"{title}: warm start"))
+            entry[kind] = part
+        data["rigs"][rig.name] = entry
+        if plot_path and spec == rig_specs[0]:
+            conv = FapToMotion(kb.fp_ids, kb.fapu)
+            enc = FapEncoder(kb, rotations=False)
+            target = fap_targets(kb, conv, enc, 0, truth[len(truth) // 3])
+            hist = fitness_history(kb, target, seed=seed)
+            plot_history(hist, plot_path, f"ga-paper on the {rig.name} key-expression bank: best fitness")
+            data["fitness_history"] = {k: np.asarray(v).tolist() for k, v in hist.items()}
+    if json_path:
+        from ..atomic import atomic_path
+
+        with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
+            json.dump(data, fh, indent=1)
+    return data, "\n\n".join(text)
