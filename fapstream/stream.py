@@ -148,8 +148,7 @@ class StreamFrames:
             self._rec = self.solved.records("r")
         r = self._rec[self.start + i]
         bank = self.bank
-        w = np.asarray(r["weights"], np.float64)
-        pos = bank.positions(w if w.shape[0] > 1 else w[0])
+        pos = bank.positions(np.asarray(r["weights"]), np.float32)
         if self.solved.with_targets:
             pos += self._rbf_disp(r)
         if bank.eye_vertices and np.any(r["thrust"]):

@@ -99,20 +99,34 @@ class Bank:
             raise KeyError(f"bank {self.name!r} has no entry {label!r}") from None
 
     # -- meshes -------------------------------------------------------------------------------------
-    def displacement(self, weights: np.ndarray) -> np.ndarray:
-        """(V, 3) float64 displacement of a solution: weights (K,) or (1, K) for the whole face, (R, K) per region."""
-        w = np.asarray(weights, np.float64)
-        flat = self.disp.reshape(self.K, -1)
-        if w.ndim == 2 and w.shape[0] == 1:
-            w = w[0]
-        if w.ndim == 1:
-            return (w @ flat).reshape(self.V, 3)
-        per_region = (w @ flat).reshape(len(w), self.V, 3)  # (R, V, 3)
-        return np.einsum("vr,rvc->vc", self.regions, per_region)
+    def displacement(self, weights: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """(V, 3) displacement of a solution: weights (K,) or (1, K) for the whole face, (R, K) per region.
 
-    def positions(self, weights: np.ndarray) -> np.ndarray:
+        Only entries with a non-zero weight are touched (solutions are sparse), and each entry's
+        weight is first blended across the regions into one per-vertex factor, so a frame costs a
+        few passes over the mesh rather than R * K. ``dtype=np.float32`` is the fast path renderers use.
+        """
+        from .blend import blend_regions
+
+        w = np.asarray(weights, np.float64)
+        if w.ndim == 1:
+            w = w[None]
+        used = np.flatnonzero(np.any(w != 0, axis=0))
+        out = np.zeros((self.V, 3), dtype)
+        if used.size == 0:
+            return out
+        if w.shape[0] > 1:
+            regions = self.regions
+        else:
+            regions = self.__dict__.get("_one_region")
+            if regions is None:
+                regions = self.__dict__["_one_region"] = np.ones((self.V, 1), np.float32)
+        blend_regions(self.disp, regions, w.astype(dtype), used, out)
+        return out
+
+    def positions(self, weights: np.ndarray, dtype=np.float64) -> np.ndarray:
         """(V, 3) vertex positions of a solution (see :meth:`displacement`)."""
-        return self.neutral + self.displacement(weights)
+        return self.neutral.astype(dtype, copy=False) + self.displacement(weights, dtype)
 
     # -- file ---------------------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
