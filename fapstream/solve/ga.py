@@ -52,40 +52,30 @@ class GASolver(Solver):
     def draw(self, R: int, K: int):
         """The random numbers of one frame: tournament uniforms, crossover factors, mutation steps."""
         G = self.generations
-        block = self.rng.random((R, G, 3 + 2 * K))  # one draw per frame: numpy's per-call cost dominates
+        # one float32 block per frame: numpy's per-call cost dominates, and float32 halves the bits
+        block = self.rng.random((R, G, 3 + 2 * K), dtype=np.float32)
         u = block[:, :, :3]
         alpha = -0.25 + 1.5 * block[:, :, 3:3 + K]
         # a gene mutates with probability 1/K; the same uniform, rescaled, gives a step of the chosen spread
         v = block[:, :, 3 + K:] * K
-        step = (2.0 * v - 1.0) * (np.sqrt(3.0) * self.mutation * self.wmax)
-        mut = np.where(v < 1.0, step, 0.0)
+        mut = np.where(v < 1.0, (2.0 * v - 1.0) * (np.sqrt(3.0) * self.mutation * self.wmax), 0.0)
         return u, alpha, mut
-
-    def populations(self, Q: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Initial populations: each bank member at its best intensity, the neutral face, warm elites."""
-        R, K = c.shape
-        d = np.einsum("rkk->rk", Q)
-        scale = np.clip(np.where(d > 0, c / np.where(d > 0, d, 1), 0.0), 0.0, self.wmax)  # (R, K)
-        members = np.einsum("rk,kl->rkl", scale, np.eye(K))  # (R, K, K)
-        parts = [members, np.zeros((R, 1, K))]
-        if self.warm == "elite" and self._pop is not None:
-            parts.append(self._pop[:, : self.elites])
-        if self.warm == "population" and self._pop is not None:
-            parts = [self._pop]
-        W = np.ascontiguousarray(np.concatenate(parts, axis=1))
-        return W, np.full(R, W.shape[1], np.int64)
 
     def _solve(self, prob: Problem):
         K, R = self.bank.K, self.R
         Q, c, e0 = normal_equations(prob, self.ridge, self.smooth, self.prev)
-        W, sizes = self.populations(Q, c)
         u, alpha, mut = self.draw(R, K)
         hist = np.zeros((R, self.generations + 1))
-        E = np.empty(W.shape[:2])
-        best, best_e = ga_kernel(Q, c, e0, W, sizes, u, alpha, mut, self.wmax, self.polish, hist, E)
-        # keep the final population best-first for the next frame's warm start
-        order = np.argsort(E, axis=1)
-        pop = np.take_along_axis(W, order[:, :, None], axis=1)
-        pop[:, 0] = best  # the polished best leads
-        self._pop = pop
+        carried = self._pop if self.warm != "none" else None
+        if carried is None or carried.shape[0] != R:
+            carried = np.zeros((R, 1, K))
+            n_carried = 0
+        else:
+            n_carried = carried.shape[1]
+        reseed = self.warm != "population" or n_carried == 0
+        n_keep = self.elites if self.warm == "elite" else K + 1 + self.elites
+        keep = np.empty((R, max(n_keep, 1), K))
+        best, best_e = ga_kernel(Q, c, e0, carried, n_carried, reseed, u, alpha, mut, self.wmax, self.polish,
+                                 hist, keep)
+        self._pop = keep
         return best, None, {"energy": best_e, "history": hist}

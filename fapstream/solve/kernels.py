@@ -12,6 +12,31 @@ from numba import njit
 
 
 @njit(cache=True)
+def _chol_solve(Q, idx, n, L, b, x):
+    """Solve Q[idx, idx] x = b for the first n indices by Cholesky, in the given buffers (no allocation)."""
+    for i in range(n):
+        qi = idx[i]
+        for j in range(i + 1):
+            s = Q[qi, idx[j]]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                L[i, i] = np.sqrt(s) if s > 0.0 else 1e-150
+            else:
+                L[i, j] = s / L[j, j]
+    for i in range(n):  # forward: L y = b
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):  # back: L^T x = y
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@njit(cache=True)
 def box_qp(Q, c, w, wmax, iters, tol):
     """Minimise w Q w - 2 c w over 0 <= w <= wmax, in place from the start point w (Q positive definite).
 
@@ -24,6 +49,9 @@ def box_qp(Q, c, w, wmax, iters, tol):
     for k in range(K):
         w[k] = min(max(w[k], 0.0), wmax)
     free = np.empty(K, np.int64)
+    L = np.empty((K, K))
+    gF = np.empty(K)
+    d = np.empty(K)
     for it in range(iters):
         g = Q @ w - c
         nf = 0
@@ -35,13 +63,9 @@ def box_qp(Q, c, w, wmax, iters, tol):
         if nf == 0:
             return it
         while True:
-            QF = np.empty((nf, nf))
-            gF = np.empty(nf)
             for a in range(nf):
-                gF[a] = g[free[a]]
-                for b in range(nf):
-                    QF[a, b] = Q[free[a], free[b]]
-            d = -np.linalg.solve(QF, gF)
+                gF[a] = -g[free[a]]
+            _chol_solve(Q, free, nf, L, gF, d)
             # a variable sitting on a bound that the step would push through is held, and we re-solve
             keep = 0
             for a in range(nf):
@@ -192,92 +216,115 @@ def _energy(Q, c, e0, w):
 
 
 @njit(cache=True)
-def _rescale(Q, c, w, wmax):
-    """Scale w to its least-squares-optimal length, keeping every weight within [0, wmax]."""
+def _rescale_energy(Q, c, e0, w, wmax):
+    """Scale w in place to its least-squares-optimal length within [0, wmax]; return its energy.
+
+    E(s w) = s^2 wQw - 2 s c.w + e0, so one pass over Q gives both the best s and the energy.
+    """
     K = w.shape[0]
-    num = 0.0
-    den = 0.0
+    cw = 0.0
+    wqw = 0.0
     top = 0.0
     for k in range(K):
-        num += c[k] * w[k]
+        if w[k] == 0.0:
+            continue
+        cw += c[k] * w[k]
         qw = 0.0
         for j in range(K):
             qw += Q[k, j] * w[j]
-        den += w[k] * qw
+        wqw += w[k] * qw
         if w[k] > top:
             top = w[k]
-    if den <= 0.0 or top <= 0.0:
-        return
-    s = num / den
+    if wqw <= 0.0 or top <= 0.0:
+        return e0
+    s = cw / wqw
     if s < 0.0:
         s = 0.0
     if s * top > wmax:
         s = wmax / top
     for k in range(K):
         w[k] *= s
+    return s * s * wqw - 2.0 * s * cw + e0
 
 
 @njit(cache=True)
-def ga_kernel(Q, c, e0, W, sizes, u, alpha, mut, wmax, sweeps, hist, Eout):
-    """Run the recommended GA per region in place; returns best weights (R, K) and energies (R,).
+def ga_kernel(Q, c, e0, elites, n_elites, reseed, u, alpha, mut, wmax, sweeps, hist, keep):
+    """Run the recommended GA per region; returns best weights (R, K) and energies (R,).
 
-    Q (R, K, K), c (R, K), e0 (R,): the region energies; W (R, N, K) populations (sizes[r] rows
-    used); u (R, G, 3) tournament uniforms; alpha (R, G, K) crossover factors; mut (R, G, K)
-    mutation steps (mostly 0). hist (R, G + 1) receives the best energy per generation, Eout (R, N)
-    the final energy of every individual.
+    Q (R, K, K), c (R, K), e0 (R,): the region energies. The population is the bank members, each
+    at its least-squares intensity, plus the neutral face (when ``reseed``), plus the first
+    ``n_elites`` rows of elites (R, E, K) carried from the previous frame. u (R, G, 3): tournament
+    uniforms; alpha (R, G, K): crossover factors; mut (R, G, K): mutation steps (mostly 0).
+    hist (R, G + 1) receives the best energy per generation; keep (R, Ek, K) the best Ek individuals
+    of the final population, best (polished) first, for the next frame.
     """
-    R, N, K = W.shape
+    R, K = c.shape
     G = u.shape[1]
+    N = (K + 1 if reseed else 0) + n_elites
+    W = np.zeros((N, K))
+    E = np.empty(N)
     best = np.zeros((R, K))
     best_e = np.full(R, np.inf)
-    E = np.empty(N)
     child = np.empty(K)
     for r in range(R):
-        n = sizes[r]
+        n = 0
+        if reseed:
+            for k in range(K):
+                W[n, :] = 0.0
+                q = Q[r, k, k]
+                s = c[r, k] / q if q > 0.0 else 0.0
+                s = min(max(s, 0.0), wmax)
+                W[n, k] = s
+                E[n] = s * s * q - 2.0 * s * c[r, k] + e0[r]
+                n += 1
+            W[n, :] = 0.0
+            E[n] = e0[r]
+            n += 1
+        for i in range(n_elites):
+            W[n] = elites[r, i]
+            E[n] = _energy(Q[r], c[r], e0[r], W[n])
+            n += 1
+        bi = 0
         for a in range(n):
-            E[a] = _energy(Q[r], c[r], e0[r], W[r, a])
-            if E[a] < best_e[r]:
-                best_e[r] = E[a]
-                best[r] = W[r, a]
+            if E[a] < E[bi]:
+                bi = a
+        best_e[r] = E[bi]
+        best[r] = W[bi]
         hist[r, 0] = best_e[r]
-        if n >= 3:
-            for g in range(G):
-                # the same three-way tournament as the paper
-                ui = u[r, g]
-                i = min(int(ui[0] * n), n - 1)
-                j = min(int(ui[1] * (n - 1)), n - 2)
-                if j >= i:
-                    j += 1
-                lo, hi = (i, j) if i < j else (j, i)
-                k3 = min(int(ui[2] * (n - 2)), n - 3)
-                if k3 >= lo:
-                    k3 += 1
-                if k3 >= hi:
-                    k3 += 1
-                worst, pa, pb = i, j, k3
-                if E[pa] > E[worst]:
-                    worst, pa = pa, worst
-                if E[pb] > E[worst]:
-                    worst, pb = pb, worst
-                if E[pb] < E[pa]:
-                    pa, pb = pb, pa  # pa is the better parent
-                for k in range(K):
-                    v = W[r, pa, k] + alpha[r, g, k] * (W[r, pb, k] - W[r, pa, k]) + mut[r, g, k]
-                    child[k] = min(max(v, 0.0), wmax)
-                _rescale(Q[r], c[r], child, wmax)
-                e = _energy(Q[r], c[r], e0[r], child)
-                if e < E[worst]:
-                    W[r, worst] = child
-                    E[worst] = e
-                    if e < best_e[r]:
-                        best_e[r] = e
-                        best[r] = child
+        for g in range(G):
+            if n < 3:
                 hist[r, g + 1] = best_e[r]
-        else:
-            for g in range(G):
-                hist[r, g + 1] = best_e[r]
-        for a in range(n):
-            Eout[r, a] = E[a]
+                continue
+            # the same three-way tournament as the paper
+            ui = u[r, g]
+            i = min(int(ui[0] * n), n - 1)
+            j = min(int(ui[1] * (n - 1)), n - 2)
+            if j >= i:
+                j += 1
+            lo, hi = (i, j) if i < j else (j, i)
+            k3 = min(int(ui[2] * (n - 2)), n - 3)
+            if k3 >= lo:
+                k3 += 1
+            if k3 >= hi:
+                k3 += 1
+            worst, pa, pb = i, j, k3
+            if E[pa] > E[worst]:
+                worst, pa = pa, worst
+            if E[pb] > E[worst]:
+                worst, pb = pb, worst
+            if E[pb] < E[pa]:
+                pa, pb = pb, pa  # pa is the better parent
+            for k in range(K):
+                v = W[pa, k] + alpha[r, g, k] * (W[pb, k] - W[pa, k]) + mut[r, g, k]
+                child[k] = min(max(v, 0.0), wmax)
+            e = _rescale_energy(Q[r], c[r], e0[r], child, wmax)
+            if e < E[worst]:
+                W[worst] = child
+                E[worst] = e
+                if e < best_e[r]:
+                    best_e[r] = e
+                    best[r] = child
+            hist[r, g + 1] = best_e[r]
         if sweeps > 0:
             w = best[r].copy()
             box_qp(Q[r], c[r], w, wmax, sweeps, 1e-13)
@@ -285,4 +332,18 @@ def ga_kernel(Q, c, e0, W, sizes, u, alpha, mut, wmax, sweeps, hist, Eout):
             if e <= best_e[r]:
                 best[r] = w
                 best_e[r] = e
+        # the next frame's elites: the (polished) best, then the best of the rest by energy
+        Ek = keep.shape[1]
+        keep[r, 0] = best[r]
+        used = np.zeros(N, np.bool_)
+        for slot in range(1, Ek):
+            bj = -1
+            for a in range(n):
+                if not used[a] and (bj < 0 or E[a] < E[bj]):
+                    bj = a
+            if bj < 0:
+                keep[r, slot] = best[r]
+            else:
+                used[bj] = True
+                keep[r, slot] = W[bj]
     return best, best_e
