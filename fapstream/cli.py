@@ -360,11 +360,166 @@ def _eval_run(args) -> int:
     return 0
 
 
+# -- batch -----------------------------------------------------------------------------------------
+def _batch_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("batch", help="render many jobs from a YAML file",
+                       description="Run every job of a YAML batch file (defaults: and jobs:, see docs/batch.md). "
+                                   "The whole file is checked before anything renders; a failing job is reported "
+                                   "with its cause and the others still run. Prints a summary table and writes it "
+                                   "as JSON. Exit code 0 if every job succeeded (or was skipped), 1 if any failed, "
+                                   "2 if the file is invalid.",
+                       epilog="examples:\n  fapplay batch configs/batch_samples.yaml\n"
+                              "  fapplay batch configs/batch_styles.yaml --resume --summary out/styles.json\n"
+                              "  fapplay batch jobs.yaml --executor dask                  # a LocalCluster here\n"
+                              "  fapplay batch jobs.yaml --executor dask --scheduler tcp://10.0.0.5:8786",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", help="batch file (.yaml)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local: a process pool on this machine [local]; dask: a dask.distributed cluster")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask scheduler address (tcp://host:8786); without it "
+                   "--executor dask starts a LocalCluster of --jobs worker processes")
+    p.add_argument("--jobs", type=int, metavar="N", help="jobs run at once (local: pool processes [one per CPU, "
+                   "at most the number of jobs]; dask LocalCluster: workers [2])")
+    p.add_argument("--resume", action="store_true", help="skip jobs whose output and manifest match their config "
+                   "(options, input files, library versions)")
+    p.add_argument("--update-goldens", action="store_true", help="write the golden frames of jobs with golden: "
+                   "instead of checking them")
+    p.add_argument("--summary", metavar="PATH", help="where to write the JSON summary [the outputs' common folder "
+                   "/ BATCH.summary.json]")
+    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), help="OpenGL platform for every job")
+    p.add_argument("--workers", type=int, help="render processes per job for every job (0 = auto)")
+    _add_verbosity(p)
+    return p
+
+
+def _batch_run(args) -> int:
+    import os
+
+    from .batch import default_summary_path, run_batch, show_paths, write_summary
+    from .config import load_batch
+
+    batch = load_batch(args.file)
+    overrides = {}
+    if args.gl is not None:
+        overrides["gl"] = args.gl
+    if args.workers is not None:
+        if args.workers < 0:
+            raise ConfigError(f"--workers: expected a whole number >= 0 (0 = auto), got {args.workers}")
+        overrides["workers"] = args.workers or None
+    total = len(batch.jobs)
+    seen = [0]
+
+    def on_result(r) -> None:
+        seen[0] += 1
+        if args.verbosity < 0:
+            return
+        for w in r.warnings:
+            print(f"fapplay: {r.label}: {show_paths(w)}", file=sys.stderr)
+        if r.status == "failed":
+            what = f"FAILED {show_paths(r.message())}"
+        else:
+            frames = "" if r.frames is None else f", {r.frames} frames"
+            golden = f", golden {r.golden_status()}" if r.golden else ""
+            what = (f"{r.label}: {r.status}{frames}{golden} in {r.seconds:.1f} s -> "
+                    f"{show_paths(r.output or r.manifest or '-')}")
+        print(f"fapplay: [{seen[0]}/{total}] {what}", file=sys.stderr, flush=True)
+
+    level = logging.ERROR if args.verbosity < 0 else logging.WARNING if args.verbosity == 0 else logging.DEBUG
+    report = run_batch(batch, executor=args.executor, jobs=args.jobs, scheduler=args.scheduler, resume=args.resume,
+                       update_goldens=args.update_goldens, overrides=overrides, on_result=on_result, log_level=level)
+    summary = args.summary or default_summary_path(batch)
+    write_summary(report, summary)
+    if args.verbosity >= 0:
+        print(report.table(), flush=True)
+    for r in report.failed:
+        print(f"fapplay: failed: {show_paths(r.message())}", file=sys.stderr)
+    c = report.counts()
+    _say(args, f"{c['ok'] + c['skipped']} of {total} jobs ok ({c['skipped']} skipped), {c['failed']} failed, in "
+               f"{report.seconds:.1f} s; summary {show_paths(os.path.abspath(summary))}")
+    return 1 if report.failed else 0
+
+
+# -- check -----------------------------------------------------------------------------------------
+def _check_parser(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser("check", help="compare rendered frames with reference PNGs",
+                       description="Frame-regression test: render chosen frames of a .fap (only those; the stream is "
+                                   "solved up to them) and compare them with golden PNGs DIR/frame_NNNN.png. "
+                                   "Exit 0 if every frame matches, 1 if any differs (actual, expected and difference "
+                                   "images are written to DIR/_failures/), 2 on an error. --update writes the "
+                                   "goldens and DIR/golden.json (the options they were made with).",
+                       epilog="examples:\n"
+                              "  fapplay check samples/smile.fap --golden out/golden/smile --size 320x240 --update\n"
+                              "  fapplay check samples/smile.fap --golden out/golden/smile --size 320x240\n"
+                              "  fapplay check samples/smile.fap --golden out/golden/smile --size 320x240 "
+                              "--camera yaw=30   # fails\n"
+                              "  fapplay check anim.fap --golden goldens/anim --frames 0,10,20 "
+                              "--tolerance pixel=4,fraction=0.001,mean=0.5",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", help=".fap file")
+    p.add_argument("--golden", required=True, metavar="DIR", help="folder of golden frames (frame_NNNN.png)")
+    p.add_argument("--frames", dest="check_frames", metavar="N,N,...|START:END",
+                   help="output frames to check [the goldens' frames; for new goldens 3 spread over the clip]")
+    p.add_argument("--tolerance", metavar="pixel=8,fraction=0.002,mean=1.0",
+                   help="per-channel levels a pixel may differ by, share of pixels allowed beyond that, and the "
+                        "mean difference limit [pixel=8,fraction=0.002,mean=1.0]")
+    p.add_argument("--update", action="store_true", help="write (overwrite) the goldens instead of comparing")
+    p.add_argument("--failures", metavar="DIR", help="where failure images go [DIR/_failures]")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--config", metavar="FILE.yaml", help="play options from YAML (flags override the file)")
+    g = p.add_argument_group("play options (as for fapplay FILE -o OUT)")
+    g.add_argument("--bank", help=f"{BANK_HELP} [default]")
+    g.add_argument("--solver", help="ga, ga-paper, nnls, rbf [ga]")
+    g.add_argument("--solver-option", action="append", metavar="KEY=VALUE", dest="solver_option",
+                   help="a solver option (repeatable)")
+    g.add_argument("--seed", type=int, help="random seed [0]")
+    g.add_argument("--masked", choices=("zero", "hold", "free"), help="what a masked-off FAP means [zero]")
+    g.add_argument("--fps", type=float, help="output frame rate [the stream's]")
+    g.add_argument("--range", dest="frames", metavar="START:END", help="the output range the clip is played with "
+                   "(fapplay's --frames): the solve starts at START [all]")
+    g.add_argument("--size", metavar="WxH", help="picture size, multiples of 16 [640x480]")
+    g.add_argument("--camera", metavar="yaw=D,pitch=D,distance=X,fov=D", help="camera")
+    g.add_argument("--background", metavar="#RRGGBB", help="background colour")
+    g.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), help="antialiasing samples [0; keep 0 for goldens]")
+    g.add_argument("--gl", choices=("auto", "egl", "osmesa"), help="OpenGL platform [auto]")
+    g.add_argument("--strict", action="store_true", help="reject non-standard .fap syntax")
+    # play_options() reads these; they do not change the pixels
+    p.set_defaults(audio=None, crf=None, preset=None, workers=None, export_meshes=None, no_video=False)
+    _add_verbosity(p)
+    return p
+
+
+def _check_run(args) -> int:
+    from .check import check_frames, parse_frame_list
+    from .config import parse_tolerance
+
+    opts = play_options(args)
+    frames = None
+    if args.check_frames is not None:
+        try:
+            frames = parse_frame_list(args.check_frames)
+        except ConfigError as e:
+            raise ConfigError(f"--{e}") from None
+    tolerance = _flag(parse_tolerance, args.tolerance, "--tolerance") if args.tolerance else None
+    res = check_frames(args.file, args.golden, frames=frames, tolerance=tolerance,
+                       update=args.update, failure_dir=args.failures, options=opts)
+    if args.json:
+        print(json.dumps(res.to_json(), indent=2))
+    elif args.verbosity >= 0 or not res.passed:
+        print(res.report(), flush=True)
+    if res.passed:
+        _say(args, res.summary())
+        return 0
+    print(f"fapplay: check failed: {res.summary()}", file=sys.stderr)
+    return 1
+
+
 SUBCOMMANDS: dict[str, tuple[Callable, Callable | None]] = {
     "eval": (_eval_parser, _eval_run),
     "info": (_info_parser, _info_run),
     "bank": (_bank_parser, None),
     "encode": (_encode_parser, _encode_run),
+    "batch": (_batch_parser, _batch_run),
+    "check": (_check_parser, _check_run),
 }
 
 

@@ -74,7 +74,11 @@ def parse_frames(value, where=None) -> tuple[int | None, int | None]:
         a, b = value
         return (None if a is None else int(a), None if b is None else int(b))
     except (TypeError, ValueError):
-        raise _err(where, f"expected START:END frame numbers such as 0:100, got {value!r}") from None
+        hint = ""
+        if isinstance(value, int) and not isinstance(value, bool) and value >= 60:
+            # YAML 1.1 reads an unquoted 30:31 as the base-60 number 1831
+            hint = f" (YAML read an unquoted START:END as the base-60 number {value}: quote it, \"{value // 60}:{value % 60}\")"
+        raise _err(where, f"expected START:END frame numbers such as 0:100, got {value!r}{hint}") from None
 
 
 def parse_background(value, where=None) -> tuple[float, float, float]:
@@ -106,6 +110,41 @@ def parse_camera(value, where=None) -> dict:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise _err(where, f"camera.{k}: expected a number, got {v!r}")
         out[names[k]] = float(v)
+    return out
+
+
+TOLERANCE_KEYS = {"pixel": (int, 0, 255), "fraction": (float, 0.0, 1.0), "mean": (float, 0.0, 255.0)}
+
+
+def parse_tolerance(value, where=None) -> dict:
+    """``{pixel: 8, fraction: 0.002, mean: 1.0}`` or ``"pixel=8,fraction=0.002,mean=1"`` -> golden tolerance keys."""
+    if isinstance(value, str):
+        items = {}
+        for part in value.split(","):
+            k, sep, v = part.partition("=")
+            if not sep:
+                raise _err(where, f"expected KEY=VALUE pairs such as pixel=8,fraction=0.002,mean=1, got {value!r}")
+            items[k.strip()] = v.strip()
+    elif isinstance(value, dict):
+        items = dict(value)
+    else:
+        raise _err(where, f"expected a mapping with pixel, fraction, mean, got {value!r}")
+    out = {}
+    for k, v in items.items():
+        if k not in TOLERANCE_KEYS:
+            raise _err(where, f"unknown tolerance key {k!r} (expected pixel, fraction, mean)")
+        kind, lo, hi = TOLERANCE_KEYS[k]
+        try:
+            if isinstance(v, bool):
+                raise ValueError
+            x = float(v)
+            if kind is int and not x.is_integer():
+                raise ValueError
+        except (TypeError, ValueError):
+            raise _err(where, f"tolerance {k}: expected a number, got {v!r}") from None
+        if not lo <= x <= hi:
+            raise _err(where, f"tolerance {k}: expected {lo}..{hi}, got {v!r}")
+        out[k] = kind(x)
     return out
 
 
@@ -321,9 +360,8 @@ def load_batch(path: str, base_options: PlayOptions | None = None) -> Batch:
             w = _Where(path, jd, "golden_frames", prefix + ".golden_frames")
             if not isinstance(gframes, list) or not all(isinstance(x, int) and x >= 0 for x in gframes):
                 raise w.error(f"expected a list of frame numbers, got {gframes!r}")
-        tol = extra.get("tolerance") or {}
-        if not isinstance(tol, dict):
-            raise _Where(path, jd, "tolerance", prefix + ".tolerance").error("expected a mapping")
+        tol = extra.get("tolerance")
+        tol = {} if tol is None else parse_tolerance(tol, _Where(path, jd, "tolerance", prefix + ".tolerance"))
         try:
             opts.check()
         except ConfigError as e:

@@ -13,7 +13,7 @@ from typing import Iterator
 import numpy as np
 
 from .face.bank import Bank
-from .face.pose import head_angles, neck_weights, rigid_rotation, rotation_matrix
+from .face.pose import head_angles, rigid_rotation, rotation_matrix
 from .mpeg4.fapfile import FapFrame
 from .mpeg4.faps import FAPS, LINEAR
 from .mpeg4.fapu import AU_RAD
@@ -49,7 +49,7 @@ class FapEncoder:
             if angles.any():
                 # undo the rotation about the pivot, as the player applies it, before reading the FPs
                 R = rotation_matrix(*(angles * AU_RAD))
-                pivot = self.bank.pivot if self.bank.pivot is not None else self.bank.neutral.mean(axis=0)
+                pivot = self.bank.head_pivot
                 pos = (pos - pivot) @ R + pivot
                 values.update({num: float(a) for num, a in zip((48, 49, 50), angles)})
         if self.rotations and self.bank.eye_vertices:
@@ -102,8 +102,7 @@ def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, 
 def default_rigid_vertices(bank: Bank) -> np.ndarray:
     """Vertices that move only with the head: no bank entry moves them and they follow the head
     rotation fully (not the neck below the pivot); the skull, in practice."""
-    pivot = bank.pivot if bank.pivot is not None else bank.neutral.mean(axis=0)
-    keep = neck_weights(bank.neutral, pivot, bank.fapu.ES0) >= 1.0
+    keep = bank.head_follow >= 1.0
     for idx in bank.eye_vertices.values():
         keep[idx] = False
     moved = np.abs(bank.disp).max(axis=0).max(axis=1) if bank.K else np.zeros(bank.V)

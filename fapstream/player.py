@@ -273,8 +273,9 @@ def _render_settings(opts: PlayOptions):
 
 
 def _framing_vertices(bank: Bank) -> np.ndarray | None:
-    """Frame the camera on the face skin (not the neck or the back of the head)."""
-    return bank.skin_vertices
+    """Frame the camera on the head (what follows a head turn fully), not on the neck and shoulders."""
+    head = np.flatnonzero(bank.head_follow >= 1.0)
+    return head if len(head) >= 10 else None
 
 
 def _gl_platform() -> str | None:

@@ -16,7 +16,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from .face.bank import Bank
-from .face.pose import apply_pose, neck_weights
+from .face.pose import apply_pose
 from .mpeg4.fapfile import FapFrame
 from .mpeg4.faps import FAPS
 from .mpeg4.motion import FapToMotion, FrameTargets
@@ -124,7 +124,6 @@ class StreamFrames:
         self._bank: Bank | None = None
         self._rec = None
         self._rbf = None
-        self._follow = None  # (V,) share of the head rotation per vertex, made on first use
 
     def __getstate__(self):
         return {"solved": self.solved, "start": self.start, "stop": self.stop}
@@ -156,15 +155,9 @@ class StreamFrames:
                 if side in bank.eye_vertices:
                     pos[bank.eye_vertices[side], 2] += dz
         head = np.asarray(r["head"], float)
-        if self._follow is None and head.any():
-            self._follow = neck_weights(bank.neutral, self._pivot(), bank.fapu.ES0)
-        pos = apply_pose(pos, self._pivot(), head, np.asarray(r["eyes"], float), bank.eye_vertices,
-                         bank.eye_centres, self._follow)
+        pos = apply_pose(pos, bank.head_pivot, head, np.asarray(r["eyes"], float), bank.eye_vertices,
+                         bank.eye_centres, bank.head_follow if head.any() else None)
         return pos.astype(np.float32)
-
-    def _pivot(self) -> np.ndarray:
-        bank = self.bank
-        return bank.pivot if bank.pivot is not None else bank.neutral.mean(axis=0)
 
     def _rbf_disp(self, r) -> np.ndarray:
         from .solve.base import make_solver

@@ -218,3 +218,52 @@ class WobbleSource:
         """(V, 3) vertex positions of frame ``i``."""
         v = self.neutral
         return v * (1.0 + self.amplitude * np.sin(0.25 * i + 3.0 * v[:, 1:2]) * np.cos(2.0 * v[:, 0:1]))
+
+
+# ------------------------------------------------------------------------------- .fap golden frames
+
+
+def _check_options(options, play_options: dict):
+    """PlayOptions from ``options`` plus keyword play options spelled as in YAML (size="320x240", camera={"yaw": 30})."""
+    from .config import apply_mapping
+    from .player import PlayOptions
+
+    opts = options or PlayOptions()
+    if play_options:
+        opts, _ = apply_mapping(opts, dict(play_options), "play options", "", os.getcwd())
+    return opts
+
+
+def check_fap_frames(fap, golden_dir, frames=None, tolerance=None, update: bool = False, failure_dir=None,
+                     options=None, bank=None, **play_options):
+    """Render chosen frames of a .fap and compare them with the golden PNGs in ``golden_dir`` (see fapstream.check).
+
+    ``frames``: output frame numbers (default: the goldens' own, or 3 spread over the clip); ``tolerance``: a
+    :class:`Tolerance`, a mapping or ``"pixel=8,fraction=0.002,mean=1"``; ``bank``: a bank spec or a
+    :class:`~fapstream.face.bank.Bank` already in memory; other keywords are play options as in YAML
+    (``size="320x240"``, ``camera={"yaw": 30}``, ``seed=1``). Returns a
+    :class:`~fapstream.check.CheckResult` (``.passed``, ``.frames``, ``.report()``); never raises on a mismatch.
+    """
+    from dataclasses import replace
+
+    from .check import check_frames
+
+    if isinstance(bank, (str, os.PathLike)):
+        play_options = {**play_options, "bank": os.fspath(bank)}
+        bank = None
+    opts = _check_options(options, play_options)
+    if bank is not None:
+        opts = replace(opts, bank=f"(in memory) {bank.name}")  # what golden.json records for a Bank object
+    return check_frames(fap, golden_dir, frames=frames, tolerance=tolerance, update=update, failure_dir=failure_dir,
+                        options=opts, bank=bank)
+
+
+def assert_fap_matches_golden(fap, golden_dir, frames=None, tolerance=None, update: bool = False, failure_dir=None,
+                              options=None, bank=None, **play_options):
+    """Like :func:`check_fap_frames`, but raise AssertionError (one line per frame, and the image paths) on a mismatch."""
+    result = check_fap_frames(fap, golden_dir, frames=frames, tolerance=tolerance, update=update,
+                              failure_dir=failure_dir, options=options, bank=bank, **play_options)
+    if not result.passed:
+        raise AssertionError(f"{os.fspath(fap)}: {result.summary()}; if the change is intended, update the goldens "
+                             f"(pytest --update-goldens, or fapplay check ... --update)\n{result.report()}")
+    return result

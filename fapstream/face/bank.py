@@ -84,6 +84,25 @@ class Bank:
         """(P, R) region weights at the FPs."""
         return self.regions[self.fp_vertex].astype(np.float64)
 
+    @property
+    def head_pivot(self) -> np.ndarray:
+        """(3,) the centre of head rotation (the rig's pivot, else the mesh centre)."""
+        return np.asarray(self.pivot, float) if self.pivot is not None else self.neutral.mean(axis=0)
+
+    @property
+    def head_follow(self) -> np.ndarray:
+        """(V,) share of a head rotation each vertex follows (1 on the head, easing to 0 down the neck)."""
+        cached = self.__dict__.get("_head_follow")
+        if cached is None:
+            from .pose import neck_weights
+
+            fp = dict(zip(self.fp_ids, self.fp_vertex))
+            chin = self.neutral[fp["2.1"]] if "2.1" in fp else None
+            front = self.neutral[fp["9.3"]] if "9.3" in fp else None
+            cached = neck_weights(self.neutral, self.head_pivot, self.fapu.ES0, chin, front)
+            self.__dict__["_head_follow"] = cached
+        return cached
+
     def fp_index(self, pid: str) -> int:
         """Row of an FP id in the FP arrays."""
         try:

@@ -44,15 +44,27 @@ def rigid_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return (U @ np.diag([1.0, 1.0, d]) @ Vt).T
 
 
-def neck_weights(positions: np.ndarray, pivot: np.ndarray, scale: float) -> np.ndarray:
+def neck_weights(positions: np.ndarray, pivot: np.ndarray, scale: float, chin: np.ndarray | None = None,
+                 front: np.ndarray | None = None) -> np.ndarray:
     """(V,) share of the head rotation each vertex follows: 1 on the head, easing to 0 down the neck.
 
-    The head turns on the top of the spine; the skin of the neck follows less the lower it is, so
-    the shoulders of a bust stay put. Full rotation down to 0.3 ``scale`` below the pivot, none from
-    1.3 ``scale`` below (``scale``: the eye separation ES0).
+    The head turns on the top of the spine; the neck's skin follows less the further it is from the
+    head, so the shoulders of a bust stay put. The head is everything above the pivot and everything
+    in front of (above) the line from the chin (``chin``, FP 2.1) to the pivot, seen from the side;
+    the rest eases to 0 over one ``scale`` (the eye separation ES0). ``front`` (e.g. the nose tip)
+    says which side of that line is the face.
     """
-    depth = (pivot[1] - positions[:, 1]) / scale
-    t = np.clip((depth - 0.3) / 1.0, 0.0, 1.0)
+    y, z = positions[:, 1], positions[:, 2]
+    depth = pivot[1] - y  # how far below the pivot
+    if chin is not None:
+        line = np.array([pivot[1] - chin[1], pivot[2] - chin[2]])
+        normal = np.array([-line[1], line[0]]) / max(float(np.hypot(*line)), 1e-12)
+        ref = front if front is not None else chin + np.array([0.0, 0.0, 1.0])
+        if normal @ np.array([ref[1] - chin[1], ref[2] - chin[2]]) < 0:
+            normal = -normal
+        beyond = -((y - chin[1]) * normal[0] + (z - chin[2]) * normal[1])  # > 0 below/behind the line
+        depth = np.minimum(depth, beyond)
+    t = np.clip(depth / scale, 0.0, 1.0)
     return 1.0 - t * t * (3.0 - 2.0 * t)
 
 

@@ -1,0 +1,51 @@
+#!/usr/bin/env python
+"""Regenerate the pictures in docs/img (bank contact sheets, a still of a played sample), as small
+palette PNGs. Usage: python scripts/make_docs_images.py (the ICT sheet needs ../shared)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from PIL import Image
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "docs" / "img"
+ICT = ROOT.parent / "shared" / "facebanks" / "ict-facekit"
+
+
+def shrink(src: str, dst: Path) -> None:
+    """Save an RGB PNG as a 256-colour PNG (faces quantise well; a third of the bytes)."""
+    Image.open(src).convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+        dst, optimize=True)
+    print(f"{dst.relative_to(ROOT)}: {dst.stat().st_size // 1024} KB")
+
+
+def main() -> None:
+    """Render and write every picture."""
+    from fapstream.face.preview import contact_sheet
+    from fapstream.face.sources import load_bank
+    from fapstream.player import PlayOptions, play
+
+    OUT.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        t = os.path.join(tmp, "x.png")
+        bank = load_bank("default")
+        contact_sheet(bank, t, cell=(128, 160), columns=8)
+        shrink(t, OUT / "bank_default.png")
+        pick = ["joy_high", "sadness_high", "anger_high", "fear_high", "disgust_high", "surprise_high", "viseme_aa",
+                "viseme_ou", "smirk_left", "wink_left", "sneer_right"]
+        contact_sheet(bank, t, cell=(128, 160), columns=6, yaw=35, labels=pick)
+        shrink(t, OUT / "bank_default_34.png")
+        if (ICT / "generic_neutral_mesh.obj").is_file():
+            contact_sheet(load_bank(f"ict:{ICT}"), t, cell=(128, 160), columns=8)
+            shrink(t, OUT / "bank_ict.png")
+        for name, frame in (("smile", 40), ("blink_turn", 50), ("surprise", 30)):
+            p = os.path.join(tmp, f"{name}.png")
+            play(ROOT / "samples" / f"{name}.fap", p, PlayOptions(size=(320, 240), frames=(frame, frame + 1)))
+            shrink(p, OUT / f"still_{name}.png")
+
+
+if __name__ == "__main__":
+    main()
