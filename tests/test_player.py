@@ -79,7 +79,7 @@ def test_audio_is_padded_or_trimmed_to_the_video(tmp_path, bank, audio_seconds):
     assert info.video_duration == pytest.approx(res.frames / 25.0, abs=1 / 25)
 
 
-GOLDEN_FRAMES = (0, 30, 45)
+GOLDEN_FRAMES = (0, 10, 40)
 
 
 @pytest.mark.parametrize("frame", GOLDEN_FRAMES)
