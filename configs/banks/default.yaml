@@ -1,0 +1,1 @@
+../../fapstream/data/recipes/default.yaml
