@@ -29,14 +29,14 @@ class FapEncoder:
         self._rows = np.array([index[f.fp] for f in self.faps], np.intp)
         self._dirs = np.array([f.direction for f in self.faps], float)
         self._units = np.array([bank.fapu.unit(f.unit) for f in self.faps])
-        self._unidirectional = np.array([not f.bidirectional for f in self.faps], bool)
         self.rotations = rotations
         self.rigid = rigid_vertices if rigid_vertices is not None else default_rigid_vertices(bank)
 
     def fap_values(self, disp_fp: np.ndarray) -> dict[int, float]:
         """FAP values (whole FAPU) of FP displacements ``disp_fp`` (P, 3), model units."""
+        # unidirectional FAPs keep negative values too (real files have them, and clamping would
+        # tell the player a jaw that moved back did not move)
         v = np.round(np.einsum("fc,fc->f", disp_fp[self._rows], self._dirs) / self._units)
-        v[self._unidirectional] = np.maximum(v[self._unidirectional], 0.0)  # a U FAP has no negative motion
         return {f.number: float(x) for f, x in zip(self.faps, v)}
 
     def frame(self, number: int, positions: np.ndarray) -> FapFrame:
