@@ -13,9 +13,10 @@ Executors:
   has an unusable context). Each pool process renders one job at a time with one renderer (the renderer
   allows one GL context per process) and keeps its loaded banks between jobs. With ``jobs=None`` the
   pool has one process per CPU, capped by the number of jobs, and each job then renders in one
-  process with llvmpipe's threads shared out; on 2 cores that was fastest for clips of a few hundred
-  frames (measured: docs/batch.md). ``jobs=1`` runs the jobs one after another, each rendering with
+  process with llvmpipe's threads shared out; on 2 cores that was a third faster at 320x240 and as
+  fast at 640x480 as one job at a time (measured: docs/batch.md). ``jobs=1`` runs the jobs one after another, each rendering with
   the player's own worker count.
+- ``inline`` (Python API only): every job in the calling process, one after another; for tests and debugging.
 - ``dask``: :mod:`dask.distributed`, to ``scheduler`` (an address such as ``tcp://host:8786``) or to a
   ``LocalCluster`` of small worker processes when no address is given. Paths must then be valid on the
   workers (a shared file system), and the workers need fapstream installed.
@@ -29,6 +30,7 @@ import json
 import logging
 import multiprocessing as mp
 import os
+import signal
 import socket
 import threading
 import time
@@ -43,7 +45,7 @@ from .player import PlayOptions, manifest_path_for
 
 log = logging.getLogger(__name__)
 
-EXECUTORS = ("local", "dask")
+EXECUTORS = ("local", "dask", "inline")  # inline: in this process, one job after another (tests, debugging)
 SUMMARY_FORMAT = 1
 # options that cannot change an output's bytes, so --resume ignores them (renders are identical across processes)
 RESUME_IGNORES = ("workers",)
@@ -71,6 +73,7 @@ class JobResult:
     status: str  # ok | failed | skipped
     input: str
     output: str | None
+    export_meshes: str | None = None
     frames: int | None = None
     seconds: float = 0.0
     manifest: str | None = None
@@ -125,6 +128,19 @@ def job_input_files(job: Job) -> list[str]:
     return [os.path.abspath(p) for p in out]
 
 
+def current_versions(gl: str = "auto") -> dict:
+    """:func:`fapstream.player.versions` of this process, with the GL platform chosen first.
+
+    ``versions()`` imports pyrender; done before a platform is chosen, that binds PyOpenGL to a windowing
+    platform and every later render in the process fails, so the choice is made here as a render would.
+    """
+    from .player import versions
+    from .render.gl import select_platform
+
+    select_platform(gl)
+    return versions()
+
+
 def _same_file(recorded: dict | None, path: str) -> bool:
     if not recorded or not os.path.isfile(path):
         return False
@@ -167,7 +183,7 @@ def _outputs_exist(job: Job, manifest: dict) -> bool:
     return True
 
 
-def resume_reason(job: Job, current_versions: dict) -> str | None:
+def resume_reason(job: Job, now_versions: dict) -> str | None:
     """None if the job's output and manifest match its config (so --resume may skip it), else why it must run."""
     target = job.output or job.options.export_meshes
     mpath = manifest_path_for(target)
@@ -189,7 +205,7 @@ def resume_reason(job: Job, current_versions: dict) -> str | None:
     if old != new:
         changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
         return f"options changed ({', '.join(changed)})"
-    if manifest.get("versions") != current_versions:
+    if manifest.get("versions") != now_versions:
         return "library versions changed"
     recorded = (manifest.get("batch") or {}).get("inputs") or {}
     for path in job_input_files(job):
@@ -207,6 +223,7 @@ class _Collect(logging.Handler):
         self.lines: list[str] = []
 
     def emit(self, record):
+        """Keep the record's message."""
         try:
             self.lines.append(record.getMessage())
         except Exception:  # a malformed log call must not fail the job
@@ -265,7 +282,7 @@ def run_job(spec: JobSpec) -> JobResult:
     job = spec.job
     t0 = time.perf_counter()
     res = JobResult(job.index, job.name, "ok" if spec.render else "skipped", job.input, job.output,
-                    worker=_worker_name())
+                    job.options.export_meshes, worker=_worker_name())
     with _GL_LOCK, _captured_logs(spec.log_level) as lines:
         try:
             opts = job.options
@@ -300,7 +317,8 @@ def run_job(spec: JobSpec) -> JobResult:
         except BaseException as e:
             res.status = "failed"
             res.error = describe_failure(e)
-            log.debug("%s failed:\n%s", job.name, traceback.format_exc())
+            if not isinstance(e, FapstreamError):  # fapstream's own errors say where and what; others need the trace
+                log.debug("%s failed:\n%s", job.name, traceback.format_exc())
         res.warnings = list(lines)
     res.seconds = time.perf_counter() - t0
     return res
@@ -309,15 +327,38 @@ def run_job(spec: JobSpec) -> JobResult:
 # ------------------------------------------------------------------------------------------- executors
 
 
-def _pool_init(lp_threads: int | None) -> None:
-    """Pool process start-up: share llvmpipe's threads out when several jobs render at once."""
+def _pool_init(lp_threads: int | None, parent: int) -> None:
+    """Pool process start-up: share llvmpipe's threads out, and stop when the batch process goes away."""
     if lp_threads:
         os.environ.setdefault("LP_NUM_THREADS", str(lp_threads))
+    # SIGTERM unwinds the job (atomic writers remove their temporary files) instead of killing it mid-write
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    threading.Thread(target=_watch_parent, args=(parent,), name="fapstream-batch-parent", daemon=True).start()
+
+
+_ORPHAN_GRACE_S = 10.0
+
+
+def _exit_on_sigterm(signum, frame):
+    raise SystemExit(128 + signum)
+
+
+def _watch_parent(parent: int) -> None:
+    """A killed batch process cannot stop its pool: without this its processes would wait for work forever."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    # SIGTERM unwinds a running job (its writers remove their temporary files); sent to the main thread itself,
+    # since a process-wide signal may land on another thread and leave the main one blocked
+    signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
+    # the pool's worker loop treats that SystemExit as the job's error and waits for the next job, on pipes the
+    # other pool processes keep open: leave once the job has had time to clean up
+    time.sleep(_ORPHAN_GRACE_S)
+    os._exit(1)
 
 
 def _crashed(spec: JobSpec, why: str) -> JobResult:
     job = spec.job
-    return JobResult(job.index, job.name, "failed", job.input, job.output,
+    return JobResult(job.index, job.name, "failed", job.input, job.output, job.options.export_meshes,
                      error=f"the worker process died while running this job ({why})")
 
 
@@ -328,6 +369,8 @@ def run_local(specs: list[JobSpec], parallel: int, on_result: Callable[[JobResul
     A process that dies (a crash in GL or ffmpeg) breaks the pool: the jobs that were running are then re-run
     one at a time in a fresh pool, so the job that crashed is told apart and the others still finish.
     """
+    # a process commits to one GL platform: jobs asking for different ones each get a fresh process
+    per_job = len({s.job.options.gl for s in specs}) > 1
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
@@ -342,7 +385,8 @@ def run_local(specs: list[JobSpec], parallel: int, on_result: Callable[[JobResul
         width = 1 if alone else parallel
         queue = suspects if alone else pending
         broke = False
-        with ProcessPoolExecutor(width, mp_context=ctx, initializer=_pool_init, initargs=(lp_threads,)) as pool:
+        with ProcessPoolExecutor(width, mp_context=ctx, initializer=_pool_init, initargs=(lp_threads, os.getpid()),
+                                 max_tasks_per_child=1 if per_job else None) as pool:
             running = {}
             try:
                 while queue or running:
@@ -369,8 +413,7 @@ def run_local(specs: list[JobSpec], parallel: int, on_result: Callable[[JobResul
                         running.clear()
                         break
             except BaseException:
-                for fut in running:
-                    fut.cancel()
+                pool.shutdown(wait=False, cancel_futures=True)
                 raise
         if broke:
             suspects.sort(key=lambda s: s.job.index)
@@ -458,7 +501,7 @@ class BatchReport:
         for r in self.results:
             rows.append((str(r.index), r.name, r.status if r.status != "failed" else "FAILED", r.golden_status(),
                          "-" if r.frames is None else str(r.frames), f"{r.seconds:.2f}",
-                         _show_path(r.output or "-")))
+                         _show_path(r.output or r.export_meshes or "-")))
         widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
         right = {0, 4, 5}
         lines = ["  ".join(c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths)))
@@ -532,7 +575,6 @@ def run_batch(batch: Batch | str, executor: str = "local", jobs: int | None = No
               on_result: Callable[[JobResult], None] | None = None, log_level: int = logging.WARNING,
               _func: Callable[[JobSpec], JobResult] = run_job) -> BatchReport:
     """Run every job of a batch (a Batch or a batch file path) and report each; never stops at a failed job."""
-    from .player import versions
     from .render.clip import cpu_count
 
     if isinstance(batch, str):
@@ -550,20 +592,22 @@ def run_batch(batch: Batch | str, executor: str = "local", jobs: int | None = No
     results: dict[int, JobResult] = {}
 
     def done(r: JobResult) -> None:
+        """Keep a finished job's result and pass it on."""
         results[r.index] = r
         if on_result is not None:
             on_result(r)
 
     specs = []
-    current = versions() if resume else {}
+    gls = {j.options.gl for j in batch.jobs}
+    current = current_versions(gls.pop() if len(gls) == 1 else "auto") if resume else {}
     for job in batch.jobs:
         reason = resume_reason(job, current) if resume else "not resuming"
         if reason is None:
             log.info("%s: output is current, skipping the render", job.name)
-        else:
-            log.debug("%s: runs (%s)", job.name, reason)
+        elif resume:
+            log.info("%s: runs (%s)", job.name, reason)
         if reason is None and not job.golden:
-            done(JobResult(job.index, job.name, "skipped", job.input, job.output,
+            done(JobResult(job.index, job.name, "skipped", job.input, job.output, job.options.export_meshes,
                            frames=_manifest_frames(job), manifest=manifest_path_for(job.output or
                                                                                      job.options.export_meshes)))
             continue
@@ -579,6 +623,10 @@ def run_batch(batch: Batch | str, executor: str = "local", jobs: int | None = No
                 specs = [replace(s, job=replace(s.job, options=replace(s.job.options, workers=1)))
                          if s.job.options.workers is None else s for s in specs]
             run_local(specs, parallel, done, func=_func)
+        elif executor == "inline":
+            parallel = 1
+            for s in specs:
+                done(_func(s))
         else:
             parallel = jobs or 2
             address = run_dask(specs, done, scheduler=scheduler, workers=parallel)

@@ -410,6 +410,7 @@ def _batch_run(args) -> int:
     seen = [0]
 
     def on_result(r) -> None:
+        """Print a finished job's line (and its warnings) as it comes in."""
         seen[0] += 1
         if args.verbosity < 0:
             return
@@ -421,7 +422,7 @@ def _batch_run(args) -> int:
             frames = "" if r.frames is None else f", {r.frames} frames"
             golden = f", golden {r.golden_status()}" if r.golden else ""
             what = (f"{r.label}: {r.status}{frames}{golden} in {r.seconds:.1f} s -> "
-                    f"{show_paths(r.output or r.manifest or '-')}")
+                    f"{show_paths(r.output or r.export_meshes or '-')}")
         print(f"fapplay: [{seen[0]}/{total}] {what}", file=sys.stderr, flush=True)
 
     level = logging.ERROR if args.verbosity < 0 else logging.WARNING if args.verbosity == 0 else logging.DEBUG

@@ -32,6 +32,7 @@ def fap_golden(request):
     update = bool(request.config.getoption("--update-goldens"))
 
     def check(fap, golden_dir, **kwargs):
+        """Assert the .fap's frames match the goldens in golden_dir (see assert_fap_matches_golden)."""
         kwargs.setdefault("update", update)
         return assert_fap_matches_golden(fap, golden_dir, **kwargs)
 
