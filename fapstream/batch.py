@@ -41,7 +41,7 @@ from typing import Callable
 from .atomic import atomic_path
 from .config import Batch, Job, load_batch
 from .errors import ConfigError, FapstreamError
-from .player import PlayOptions, manifest_path_for
+from .player import PlayOptions, manifest_path_for, versions
 
 log = logging.getLogger(__name__)
 
@@ -126,19 +126,6 @@ def job_input_files(job: Job) -> list[str]:
     if job.options.bank.endswith(".npz"):
         out.append(job.options.bank)
     return [os.path.abspath(p) for p in out]
-
-
-def current_versions(gl: str = "auto") -> dict:
-    """:func:`fapstream.player.versions` of this process, with the GL platform chosen first.
-
-    ``versions()`` imports pyrender; done before a platform is chosen, that binds PyOpenGL to a windowing
-    platform and every later render in the process fails, so the choice is made here as a render would.
-    """
-    from .player import versions
-    from .render.gl import select_platform
-
-    select_platform(gl)
-    return versions()
 
 
 def _same_file(recorded: dict | None, path: str) -> bool:
@@ -598,8 +585,7 @@ def run_batch(batch: Batch | str, executor: str = "local", jobs: int | None = No
             on_result(r)
 
     specs = []
-    gls = {j.options.gl for j in batch.jobs}
-    current = current_versions(gls.pop() if len(gls) == 1 else "auto") if resume else {}
+    current = versions() if resume else {}
     for job in batch.jobs:
         reason = resume_reason(job, current) if resume else "not resuming"
         if reason is None:

@@ -231,7 +231,7 @@ def _scalar(text: str):
         return text
 
 
-def play_options(args) -> "PlayOptions":
+def play_options(args):
     """PlayOptions from parsed flags over an optional --config file."""
     from dataclasses import replace
 

@@ -25,6 +25,7 @@ Keys (all optional; defaults in brackets):
 from __future__ import annotations
 
 import os
+import re
 from dataclasses import dataclass, field, fields, replace
 
 from .errors import ConfigError
@@ -74,11 +75,7 @@ def parse_frames(value, where=None) -> tuple[int | None, int | None]:
         a, b = value
         return (None if a is None else int(a), None if b is None else int(b))
     except (TypeError, ValueError):
-        hint = ""
-        if isinstance(value, int) and not isinstance(value, bool) and value >= 60:
-            # YAML 1.1 reads an unquoted 30:31 as the base-60 number 1831
-            hint = f" (YAML read an unquoted START:END as the base-60 number {value}: quote it, \"{value // 60}:{value % 60}\")"
-        raise _err(where, f"expected START:END frame numbers such as 0:100, got {value!r}{hint}") from None
+        raise _err(where, f"expected START:END frame numbers such as 0:100, got {value!r}") from None
 
 
 def parse_background(value, where=None) -> tuple[float, float, float]:
@@ -348,7 +345,8 @@ def load_batch(path: str, base_options: PlayOptions | None = None) -> Batch:
         if out is None and opts.video:
             raise ConfigError(f"{path}:{jd.line}: {prefix}: missing output (or set video: false with export_meshes)")
         out = None if out is None else _resolve(_text(out, _Where(path, jd, "output", prefix + ".output")), base)
-        name = str(extra.get("name") or os.path.splitext(os.path.basename(out or src))[0])
+        stem = os.path.splitext(os.path.basename(out or src))[0]
+        name = str(extra.get("name") or re.sub(r"[_.-]?%0?\d*d", "", stem) or stem)
         if name in names:
             raise _Where(path, jd, "name", prefix + ".name").error(f"duplicate job name {name!r}")
         names.add(name)

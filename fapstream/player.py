@@ -90,19 +90,29 @@ class PlayResult:
 
 
 def manifest_path_for(output: str) -> str:
-    """Where the JSON manifest of an output goes: ``clip.mp4`` -> ``clip.mp4.json`` (patterns: the pattern with .json)."""
-    return output.replace("%", "") + ".json" if "%" in output else output + ".json"
+    """Where the JSON manifest of an output goes: ``clip.mp4`` -> ``clip.mp4.json``; for a frame pattern
+    the number field is dropped: ``frames/f_%04d.png`` -> ``frames/f.png.json``."""
+    import re
+
+    return re.sub(r"[_.-]?%0?\d*d", "", output) + ".json"
 
 
 def versions() -> dict:
-    """Versions of fapstream and the libraries a render depends on."""
-    out = {"fapstream": __version__, "python": platform.python_version(), "numpy": np.__version__}
-    for mod in ("pyrender", "OpenGL", "numba", "scipy", "trimesh"):
+    """Versions of fapstream and the libraries a render depends on (read from package metadata, so
+    nothing is imported: importing pyrender here would bind PyOpenGL before a GL platform is chosen)."""
+    from importlib import metadata
+
+    out = {"fapstream": __version__, "python": platform.python_version()}
+    for key, dist in (("numpy", "numpy"), ("scipy", "scipy"), ("numba", "numba"), ("trimesh", "trimesh"),
+                      ("pyrender", "pyrender2"), ("PyOpenGL", "PyOpenGL"), ("imageio-ffmpeg", "imageio-ffmpeg")):
         try:
-            m = __import__(mod)
-            out[mod if mod != "OpenGL" else "PyOpenGL"] = getattr(m, "__version__", "?")
-        except Exception:  # an optional library that is not there is simply not listed
-            pass
+            out[key] = metadata.version(dist)
+        except metadata.PackageNotFoundError:  # e.g. the original pyrender installed instead of the fork
+            if key == "pyrender":
+                try:
+                    out[key] = metadata.version("pyrender")
+                except metadata.PackageNotFoundError:
+                    pass
     try:
         import subprocess
 

@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fapstream.batch import (JobResult, JobSpec, current_versions, default_summary_path, prepare, resume_reason, run_batch, run_local,
+from fapstream.batch import (JobResult, JobSpec, default_summary_path, prepare, resume_reason, run_batch, run_local,
                              show_paths)
 from fapstream.cli import main
 from fapstream.config import load_batch, load_config
 from fapstream.errors import ConfigError
-from fapstream.player import PlayOptions
+from fapstream.player import PlayOptions, versions
 from fapstream.render import read_video_frames
 from fapstream.testing import load_png
 
@@ -50,7 +50,7 @@ def hidden_leftovers(folder: Path) -> list[str]:
     ("size: 161x128", "jobs.yaml:7: jobs[1].size: expected WxH with multiples of 16, got 161x128"),
     ("seed: many", "jobs.yaml:7: jobs[1].seed: expected a whole number >= 0, got 'many'"),
     ("audio: nope.wav", "jobs.yaml:7: jobs[1].audio: no such file"),
-    ("frames: 10:50", 'quote it, "10:50"'),
+    ("frames: 10-50", "jobs.yaml:7: jobs[1].frames: expected START:END"),
     ("tolerance: {pixels: 3}", "jobs.yaml:7: jobs[1].tolerance: unknown tolerance key 'pixels'"),
     ("golden_frames: [1, 2]", "jobs.yaml:5: jobs[1] (b).golden_frames: given without golden"),
     ("golden: missing_goldens", "jobs.yaml:5: jobs[1] (b).golden: no such folder"),
@@ -105,7 +105,7 @@ def test_broken_jobs_are_reported_and_the_others_still_run(tmp_path, capsys):
     assert code == 1
     out_dir = tmp_path / "out"
     assert sorted(os.listdir(out_dir)) == ["frames", "good.mp4", "good.mp4.json"]  # nothing of the broken jobs
-    assert sorted(os.listdir(out_dir / "frames")) == ["s_0000.png", "s_0001.png", "s_0002.png", "s_04d.png.json"]
+    assert sorted(os.listdir(out_dir / "frames")) == ["s.png.json", "s_0000.png", "s_0001.png", "s_0002.png"]
     assert hidden_leftovers(out_dir) == []
     assert read_video_frames(out_dir / "good.mp4").shape == (6, 128, 160, 3)
 
@@ -205,7 +205,7 @@ def test_resume_skips_current_jobs_and_reruns_changed_ones(tmp_path):
     batch.write_text(textwrap.dedent(text).lstrip().replace("SEED", "2"))  # b's config changed
     assert statuses(resume=True) == ["skipped", "ok"]
     assert (out / "a.mp4").stat().st_mtime_ns == stamp[out / "a.mp4"]
-    assert json.loads((out / "b" / "f_04d.png.json").read_text())["options"]["seed"] == 2
+    assert json.loads((out / "b" / "f.png.json").read_text())["options"]["seed"] == 2
 
     with open(fap, "a") as fh:
         fh.write("# an edit\n")  # a's input changed
@@ -213,7 +213,7 @@ def test_resume_skips_current_jobs_and_reruns_changed_ones(tmp_path):
     assert statuses(resume=True, overrides={"workers": 1}) == ["ok", "skipped"]
 
     job_a, job_b = load_batch(str(batch)).jobs
-    now = current_versions()
+    now = versions()
     assert resume_reason(job_a, now) is None
     assert resume_reason(replace(job_a, options=replace(job_a.options, size=(320, 240))), now) == \
         "options changed (size)"

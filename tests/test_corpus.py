@@ -3,7 +3,6 @@ SOURCES.md states; random and mutated inputs only ever raise the reader's own er
 
 import re
 
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 

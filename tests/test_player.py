@@ -2,7 +2,6 @@
 rotation signs, mesh export, the encode -> play round trip, and bad inputs."""
 
 import json
-import os
 import subprocess
 import sys
 import wave

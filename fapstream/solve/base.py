@@ -170,8 +170,10 @@ def register(cls: type[Solver]) -> type[Solver]:
 
 def solver_names() -> list[str]:
     """Names of every solver (importing their modules registers them)."""
-    from . import ga, ga_paper, lsq, rbf  # noqa: F401
+    import importlib
 
+    for module in ("ga", "ga_paper", "lsq", "rbf"):  # importing a solver's module registers it
+        importlib.import_module(f"{__package__}.{module}")
     return sorted(SOLVERS)
 
 
