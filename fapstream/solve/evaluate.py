@@ -154,8 +154,9 @@ def jitter(seq: np.ndarray, vertices: np.ndarray) -> float:
     return float(np.linalg.norm(d2, axis=2).mean())
 
 
-def sequence_eval(bank: Bank, truth: np.ndarray, variants=VARIANTS, seed: int = 0) -> list[Row]:
-    """Accuracy and jitter of each variant on a ground-truth sequence of displacements (F, V, 3)."""
+def sequence_eval(bank: Bank, truth: np.ndarray, variants=VARIANTS, seed: int = 0, floors: bool = True) -> list[Row]:
+    """Accuracy and jitter of each variant on a ground-truth sequence of displacements (F, V, 3);
+    ``floors`` adds the best-blend rows (the bank's own limit)."""
     conv = FapToMotion(bank.fp_ids, bank.fapu)
     enc = FapEncoder(bank, rotations=False)
     targets = [fap_targets(bank, conv, enc, i, d) for i, d in enumerate(truth)]
@@ -165,8 +166,13 @@ def sequence_eval(bank: Bank, truth: np.ndarray, variants=VARIANTS, seed: int = 
     for name, solver, opts in variants:
         got, dt = solve_sequence(bank, targets, solver, seed=seed, **opts)
         rows.append(_row(name, bank, got, truth, jitter=jitter(got, skin) / j_true, s_per_frame=dt))
+    if not floors:
+        return rows
     floor = oracle(bank, truth, regions=False)
     rows.append(_row("oracle (best blend)", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
+    if bank.meta.get("kind") != "rig":  # a rig bank's floor is exactly 0 already
+        floor = oracle(bank, truth, regions=True)
+        rows.append(_row("oracle, 4 regions", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
     return rows
 
 
@@ -278,7 +284,7 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
             rows = sequence_eval(bank, truth, seed=seed)
             part["sequence"] = [r.as_dict() for r in rows]
             text.append(format_table(rows, f"{title}: {frames}-frame sequence, jitter relative to the truth's"))
-            rows = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed)
+            rows = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed, floors=False)
             part["warm_start"] = [r.as_dict() for r in rows]
             text.append(format_table(rows, f"{title}: warm start"))
             entry[kind] = part

@@ -1,0 +1,53 @@
+"""The solver evaluation runs and ranks the methods as measured on real faces (on the toy rig)."""
+
+import numpy as np
+import pytest
+from toyface import toy_rig
+
+from fapstream.face.bank import build_bank
+from fapstream.solve import evaluate as ev
+
+
+@pytest.fixture(scope="module")
+def banks():
+    rig = toy_rig()
+    return build_bank(rig, "rig"), build_bank(rig, "default")
+
+
+def test_sequence_evaluation_ranks_methods(banks):
+    rig_bank, key_bank = banks
+    truth = ev.truth_sequence(rig_bank, key_bank, frames=30, seed=1)
+    assert truth.shape == (30, rig_bank.V, 3) and np.abs(truth).max() > 0.1
+    rows = {r.name: r for r in ev.sequence_eval(rig_bank, truth)}
+    assert rows["oracle (best blend)"].rel < 1e-4  # the truth is made of the rig bank's own entries
+    assert rows["nnls"].rel < 0.05 and rows["ga"].rel < rows["nnls"].rel * 1.1 + 1e-3
+    assert rows["rbf"].rel > rows["ga"].rel and rows["ga-paper"].rel > rows["ga"].rel
+    assert rows["ga-paper"].extra["jitter"] > rows["ga"].extra["jitter"]
+    key = {r.name: r for r in ev.sequence_eval(key_bank, truth)}
+    assert key["oracle, 4 regions"].rel <= key["oracle (best blend)"].rel + 1e-9
+
+
+def test_leave_one_out_and_table(banks):
+    _, key_bank = banks
+    small = ev.subset(key_bank, list(range(8)))
+    rows = ev.leave_one_out(small, variants=[v for v in ev.VARIANTS if v[1] in ("ga", "nnls")])
+    text = ev.format_table(rows, "LOO")
+    assert "ga" in text and "oracle" in text and all(np.isfinite(r.rel) for r in rows)
+
+
+def test_fitness_plot(banks, tmp_path):
+    _, key_bank = banks
+    truth = ev.truth_sequence(banks[0], key_bank, frames=13, seed=2)
+    from fapstream.encode import FapEncoder
+    from fapstream.mpeg4.motion import FapToMotion
+
+    t = ev.fap_targets(key_bank, FapToMotion(key_bank.fp_ids, key_bank.fapu), FapEncoder(key_bank, rotations=False),
+                       0, truth[12])
+    hist = ev.fitness_history(key_bank, t)
+    h = np.asarray(hist["ga-paper"])
+    assert h.shape == (4, 71) and np.all(np.diff(h, axis=1) >= 0)  # the best-ever fitness never drops
+    out = tmp_path / "fit.png"
+    ev.plot_history(hist, str(out))
+    from PIL import Image
+
+    assert Image.open(out).size == (640, 400)
