@@ -34,7 +34,7 @@ jobs:
   - name: surprise_still              # one frame as a PNG, from the side, on a light background
     input: ../samples/surprise.fap
     output: ../out/styles/surprise_still.png
-    frames: "30:31"          # quoted: YAML reads an unquoted 30:31 as a base-60 number
+    frames: 30:31            # one frame
     camera: {yaw: 60}
     background: "#e8e8ec"
     msaa: 4

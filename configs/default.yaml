@@ -13,7 +13,7 @@ masked: zero             # a FAP masked off in a frame is: zero (neutral, as Xfa
 
 # -- timing --------------------------------------------------------------------------------------------
 # fps: 25                # output frame rate; the stream is resampled [default: the stream's own]
-# frames: "10:50"       # render only output frames START:END, END exclusive; quote it (YAML reads 10:50 as a number) [default: all]
+# frames: 10:50         # render only output frames START:END, END exclusive [default: all]
 # audio: speech.wav      # audio muxed into the video, padded or trimmed to its length [default: none]
 
 # -- picture -------------------------------------------------------------------------------------------

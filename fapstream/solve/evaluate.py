@@ -236,13 +236,13 @@ def plot_history(histories: dict, path: str, title: str = "GA fitness over gener
     img = Image.new("RGB", (W, H), "white")
     dr = ImageDraw.Draw(img)
     hist = np.asarray(histories["ga-paper"])
-    lo, hi = min(0.0, float(hist.min())), 1.0
+    lo, hi = min(0.8, np.floor(float(hist.min()) * 10) / 10), 1.0
     G = hist.shape[1] - 1
     dr.rectangle([m, m // 2, W - m // 2, H - m], outline="black")
     for k in range(6):
         y = H - m - k * (H - 1.5 * m) / 5
         dr.line([m - 4, y, m, y], fill="black")
-        dr.text((6, y - 6), f"{lo + k * (hi - lo) / 5:.1f}", fill="black")
+        dr.text((6, y - 6), f"{lo + k * (hi - lo) / 5:.2f}", fill="black")
     for g in range(0, G + 1, 10):
         x = m + g * (W - 1.5 * m) / G
         dr.line([x, H - m, x, H - m + 4], fill="black")
@@ -252,10 +252,10 @@ def plot_history(histories: dict, path: str, title: str = "GA fitness over gener
     for r, h in enumerate(hist):
         pts = [(m + g * (W - 1.5 * m) / G, H - m - (v - lo) / (hi - lo) * (H - 1.5 * m)) for g, v in enumerate(h)]
         dr.line(pts, fill=colours[r % 4], width=2)
-        dr.text((W - 170, m // 2 + 10 + 16 * r), f"region {names[r]}", fill=colours[r % 4])
+        dr.text((W - 170, H - m - 80 + 16 * r), f"region {names[r]}", fill=colours[r % 4])
     dr.text((m, 8), title, fill="black")
     dr.text((W // 2 - 60, H - 20), "generation", fill="black")
-    dr.text((m + 6, m // 2 + 6), "best fitness (mean cos)", fill="black")
+    dr.text((6, H - 20), "best fitness = mean cos(angle)", fill="black")
     img.save(path)
 
 
@@ -292,7 +292,11 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
         if plot_path and spec == rig_specs[0]:
             conv = FapToMotion(kb.fp_ids, kb.fapu)
             enc = FapEncoder(kb, rotations=False)
-            target = fap_targets(kb, conv, enc, 0, truth[len(truth) // 3])
+            # the frame that moves every region most (the weakest region's motion, maximised)
+            motion = np.linalg.norm(truth, axis=2) @ kb.regions  # (F, R)
+            frame = int(np.argmax(motion.min(axis=1)))
+            target = fap_targets(kb, conv, enc, 0, truth[frame])
+            data["fitness_frame"] = frame
             hist = fitness_history(kb, target, seed=seed)
             plot_history(hist, plot_path, f"ga-paper on the {rig.name} key-expression bank: best fitness")
             data["fitness_history"] = {k: np.asarray(v).tolist() for k, v in hist.items()}
