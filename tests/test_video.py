@@ -282,7 +282,7 @@ def test_killing_a_render_leaves_no_output(tmp_path, sig, workers):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert code == (-signal.SIGKILL if sig == signal.SIGKILL else 128 + signal.SIGTERM)
+    assert code == (-signal.SIGKILL if sig == signal.SIGKILL else 128 + signal.SIGTERM), proc.stderr.read()
     assert not out.exists()
     if sig == signal.SIGTERM:
         assert leftovers(tmp_path) == []  # the temporary was cleaned up too

@@ -164,12 +164,18 @@ def render_clip(source: FrameSource, faces: np.ndarray, neutral: np.ndarray, fac
                           f"use a pattern such as frame_%04d.png")
     n_workers = resolve_workers(workers, n, kind)
     with _terminate_raises():
-        if n_workers == 1:
-            _render_serial(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
-                           progress, crf, preset, frame_vertices)
-        else:
-            _render_parallel(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
-                             progress, crf, preset, frame_vertices, kind, n_workers)
+        try:
+            if n_workers == 1:
+                _render_serial(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
+                               progress, crf, preset, frame_vertices)
+            else:
+                _render_parallel(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
+                                 progress, crf, preset, frame_vertices, kind, n_workers)
+        except BaseException as e:
+            # a terminated render exits as terminated, even if some cleanup step failed on the way out
+            if _terminated and not isinstance(e, SystemExit):
+                raise SystemExit(128 + _terminated[-1]) from e
+            raise
     result = ClipResult(output, n, n_workers, time.perf_counter() - t0)
     log.info("rendered %s: %d frames with %d worker(s) in %.1f s (%.1f frames/s)", output, n, n_workers,
              result.seconds, result.fps)
@@ -225,7 +231,13 @@ class _Orphaned(Exception):
     """A worker's parent process has gone away."""
 
 
+_terminated: list[int] = []  # the signal that stopped this process's render, if any
+
+
 def _exit_on_signal(signum, frame):
+    # once: a second SIGTERM during cleanup must not interrupt the cleanup
+    signal.signal(signum, signal.SIG_IGN)
+    _terminated.append(signum)
     raise SystemExit(128 + signum)
 
 
