@@ -308,7 +308,61 @@ def check_video_options(crf, preset) -> None:
         raise ConfigError(f"preset {preset!r}: choose one of {', '.join(PRESETS)}")
 
 
-class VideoWriter(FrameWriter):
+class _PipeWriter(FrameWriter):
+    """A writer that streams frames into one ffmpeg process writing a temporary beside the target."""
+
+    def _open_pipe(self, output_args: list[str], target: str | None = None) -> None:
+        """Start ffmpeg writing ``target`` (default: the atomic temporary of the output)."""
+        self._out = _Atomic(self.path)
+        try:
+            self._pipe = _FFmpegPipe(self.path, (self.width, self.height), self.fps,
+                                     output_args + [target or self._out.tmp])
+        except BaseException:
+            self._out.discard()
+            raise
+
+    def append(self, frame: np.ndarray) -> None:
+        """Add one (H, W, 3) uint8 RGB frame."""
+        frame = self._check_frame(frame)
+        self._pipe.write(frame.tobytes())
+        self.frames += 1
+
+    def _after_encode(self) -> None:
+        """Hook: what to do once ffmpeg has finished (e.g. mux audio); may raise."""
+
+    def _cleanup(self) -> None:
+        """Hook: remove intermediate files."""
+
+    def close(self) -> None:
+        """Finish the output and move it to its target path."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.frames == 0:
+                raise RenderError(f"{self.path}: no frames were written")
+            self._pipe.finish()
+            self._after_encode()
+        except BaseException:
+            self._pipe.kill()
+            self._cleanup()
+            self._out.discard()
+            raise
+        self._cleanup()
+        self._out.commit()
+        log.info("wrote %s: %d frames at %s fps", self.path, self.frames, self.fps)
+
+    def abort(self) -> None:
+        """Stop ffmpeg and remove the partial file."""
+        if self._closed:
+            return
+        self._closed = True
+        self._pipe.kill()
+        self._cleanup()
+        self._out.discard()
+
+
+class VideoWriter(_PipeWriter):
     """H.264 (libx264, yuv420p) video; an optional audio track is fitted to the video's length at close."""
 
     kind = "video"
@@ -321,52 +375,15 @@ class VideoWriter(FrameWriter):
         if self.audio is not None:
             check_audio(self.audio)
         self.crf, self.preset = int(crf), preset
-        self._container = os.path.splitext(self.path)[1].lower()
-        self._out = _Atomic(self.path)
+        container = os.path.splitext(self.path)[1].lower()
         # with audio the video goes to a second temporary first: muxing needs the final frame count
-        self._video_tmp = temp_path_for(self.path) if self.audio else self._out.tmp
-        try:
-            self._pipe = _FFmpegPipe(self.path, (self.width, self.height), self.fps,
-                                     x264_args(self.crf, self.preset, self._container) + [self._video_tmp])
-        except BaseException:
-            self._out.discard()
-            raise
+        audio_tmp = temp_path_for(self.path) if self.audio else None
+        self._open_pipe(x264_args(self.crf, self.preset, container), audio_tmp)
+        self._video_tmp = audio_tmp or self._out.tmp
 
-    def append(self, frame: np.ndarray) -> None:
-        """Encode one (H, W, 3) uint8 RGB frame."""
-        frame = self._check_frame(frame)
-        self._pipe.write(frame.tobytes())
-        self.frames += 1
-
-    def close(self) -> None:
-        """Finish encoding, mux the audio if any, and move the file to its target path."""
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            if self.frames == 0:
-                raise RenderError(f"{self.path}: no frames were written")
-            self._pipe.finish()
-            if self.audio:
-                finish_video([self._video_tmp], self._out.tmp, self.frames, self.fps, self.audio)
-        except BaseException:
-            self._pipe.kill()
-            self._cleanup()
-            self._out.discard()
-            raise
-        self._cleanup()
-        self._out.commit()
-        log.info("wrote %s: %d frames at %s fps%s", self.path, self.frames, self.fps,
-                 f" with audio {self.audio}" if self.audio else "")
-
-    def abort(self) -> None:
-        """Stop ffmpeg and remove the partial file."""
-        if self._closed:
-            return
-        self._closed = True
-        self._pipe.kill()
-        self._cleanup()
-        self._out.discard()
+    def _after_encode(self) -> None:
+        if self.audio:
+            finish_video([self._video_tmp], self._out.tmp, self.frames, self.fps, self.audio)
 
     def _cleanup(self) -> None:
         if self._video_tmp != self._out.tmp:
@@ -409,7 +426,7 @@ def finish_video(inputs: list[str], output: str, frames: int, fps: Fraction, aud
                 pass
 
 
-class GifWriter(FrameWriter):
+class GifWriter(_PipeWriter):
     """Animated GIF, looping; each frame gets its own 256-colour palette so the encoder can stream."""
 
     kind = "gif"
@@ -417,44 +434,9 @@ class GifWriter(FrameWriter):
     def __init__(self, path, fps, size):
         super().__init__(path, fps, size)
         check_encoder("gif")
-        self._out = _Atomic(self.path)
         vf = ("split[a][b];[a]palettegen=stats_mode=single:reserve_transparent=0[p];"
               "[b][p]paletteuse=new=1:dither=bayer:bayer_scale=4")
-        try:
-            self._pipe = _FFmpegPipe(self.path, (self.width, self.height), self.fps,
-                                     ["-vf", vf, "-loop", "0", "-f", "gif", self._out.tmp])
-        except BaseException:
-            self._out.discard()
-            raise
-
-    def append(self, frame: np.ndarray) -> None:
-        """Add one (H, W, 3) uint8 RGB frame."""
-        frame = self._check_frame(frame)
-        self._pipe.write(frame.tobytes())
-        self.frames += 1
-
-    def close(self) -> None:
-        """Finish the GIF and move it to its target path."""
-        if self._closed:
-            return
-        self._closed = True
-        try:
-            if self.frames == 0:
-                raise RenderError(f"{self.path}: no frames were written")
-            self._pipe.finish()
-        except BaseException:
-            self._pipe.kill()
-            self._out.discard()
-            raise
-        self._out.commit()
-
-    def abort(self) -> None:
-        """Stop ffmpeg and remove the partial file."""
-        if self._closed:
-            return
-        self._closed = True
-        self._pipe.kill()
-        self._out.discard()
+        self._open_pipe(["-vf", vf, "-loop", "0", "-f", "gif"])
 
 
 def save_png(image: np.ndarray, path: str | os.PathLike, compress_level: int = 6) -> None:

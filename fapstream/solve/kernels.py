@@ -295,18 +295,7 @@ def ga_kernel(Q, c, e0, elites, n_elites, reseed, u, alpha, mut, wmax, sweeps, h
             if n < 3:
                 hist[r, g + 1] = best_e[r]
                 continue
-            # the same three-way tournament as the paper
-            ui = u[r, g]
-            i = min(int(ui[0] * n), n - 1)
-            j = min(int(ui[1] * (n - 1)), n - 2)
-            if j >= i:
-                j += 1
-            lo, hi = (i, j) if i < j else (j, i)
-            k3 = min(int(ui[2] * (n - 2)), n - 3)
-            if k3 >= lo:
-                k3 += 1
-            if k3 >= hi:
-                k3 += 1
+            i, j, k3 = pick3(u[r, g], n)  # the same three-way tournament as the paper
             worst, pa, pb = i, j, k3
             if E[pa] > E[worst]:
                 worst, pa = pa, worst
