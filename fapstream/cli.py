@@ -342,6 +342,9 @@ def _eval_parser(sub) -> argparse.ArgumentParser:
                               "--json eval.json --plot fitness.png",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--rig", action="append", help="rig to evaluate (repeatable) [default]")
+    p.add_argument("--truth", metavar="MESHES.npz", help="evaluate on your own ground-truth sequence instead "
+                   "(positions: frames x vertices x 3 on the bank's topology, e.g. from --export-meshes)")
+    p.add_argument("--bank", help="with --truth: the bank to solve with [default]")
     p.add_argument("--frames", type=int, default=120, help="length of the ground-truth sequence [120]")
     p.add_argument("--seed", type=int, default=0, help="random seed [0]")
     p.add_argument("--no-loo", action="store_true", help="skip leave-one-out")
@@ -352,8 +355,13 @@ def _eval_parser(sub) -> argparse.ArgumentParser:
 
 
 def _eval_run(args) -> int:
-    from .solve.evaluate import run_evaluation
+    from .solve.evaluate import run_evaluation, truth_evaluation
 
+    if args.truth:
+        _, text = truth_evaluation(args.truth, _load_bank(args.bank or "default"), seed=args.seed,
+                                   json_path=args.json)
+        print(text)
+        return 0
     _, text = run_evaluation(args.rig or ["default"], frames=args.frames, seed=args.seed, loo=not args.no_loo,
                              json_path=args.json, plot_path=args.plot)
     print(text)

@@ -211,7 +211,12 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
             export_meshes(source, bank, opts.export_meshes, fps_out)
             timings["export"] = time.perf_counter() - t2
         workers_used = 0
-        if output is not None:
+        if output is not None and _is_sheet(output, end - start):
+            t3 = time.perf_counter()
+            _write_sheet(source, bank, settings, output, start)
+            workers_used = 1
+            timings["render"] = time.perf_counter() - t3
+        elif output is not None:
             t3 = time.perf_counter()
             from .render.clip import render_clip
 
@@ -261,10 +266,34 @@ def _window(frames, start: int, end: int):
 def _check_output_kind(output: str, n: int) -> None:
     from .render.video import output_kind
 
-    kind = output_kind(output)
-    if kind == "png" and n != 1:
-        raise ConfigError(f"{output}: a single .png holds one frame but the clip has {n}; use a pattern such as "
-                          "frame_%04d.png, or --frames N:N+1")
+    kind = output_kind(output)  # raises for an unknown extension
+    if kind == "video" or kind == "gif":
+        from .render.video import check_encoder
+
+        check_encoder("libx264" if kind == "video" else "gif")
+
+
+SHEET_FRAMES = 12  # frames a contact sheet shows, spread over the clip
+
+
+def _is_sheet(output: str, n: int) -> bool:
+    """A .png output of more than one frame is a contact sheet."""
+    from .render.video import output_kind
+
+    return output_kind(output) == "png" and n > 1
+
+
+def _write_sheet(source, bank: Bank, settings, output: str, start: int) -> None:
+    """Render a few frames spread over the clip and tile them, labelled with their frame numbers."""
+    from .render import Renderer, save_png
+    from .render.sheet import tile
+
+    n = len(source)
+    picks = sorted(set(int(round(x)) for x in np.linspace(0, n - 1, min(n, SHEET_FRAMES))))
+    with Renderer(bank.faces, bank.neutral, bank.face_part, bank.part_names, settings,
+                  _framing_vertices(bank)) as r:
+        images = [r.render(source.positions(i)) for i in picks]
+    save_png(tile(images, [f"frame {start + i}" for i in picks], columns=4), output)
 
 
 def _render_settings(opts: PlayOptions):

@@ -51,3 +51,27 @@ def test_fitness_plot(banks, tmp_path):
     from PIL import Image
 
     assert Image.open(out).size == (640, 400)
+
+
+def test_eval_on_a_users_ground_truth_file(tmp_path, capsys):
+    from fapstream.cli import main
+    from fapstream.face.sources import load_bank
+
+    bank = load_bank("default")
+    rng = np.random.default_rng(0)
+    w = np.zeros((6, bank.K))
+    w[:, bank.label_index("joy_high")] = np.linspace(0, 1, 6)
+    w[:, bank.label_index("brow_up_left")] = rng.uniform(0, 0.5, 6)
+    positions = np.stack([bank.positions(x) for x in w]).astype(np.float32)
+    npz = tmp_path / "truth.npz"
+    np.savez(npz, positions=positions)
+    out = tmp_path / "e.json"
+    assert main(["eval", "--truth", str(npz), "--json", str(out), "-q"]) == 0
+    import json
+
+    rows = {r["name"]: r for r in json.loads(out.read_text())["sequence"]}
+    assert rows["ga"]["rel"] < 0.05 and rows["rbf"]["rel"] > rows["ga"]["rel"]
+    assert "warm start" in capsys.readouterr().out
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, positions=positions[:, :10])
+    assert main(["eval", "--truth", str(bad), "-q"]) == 2

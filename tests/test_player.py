@@ -232,3 +232,15 @@ def test_png_sequence_and_gif(tmp_path, bank):
     gif = tmp_path / "v.gif"
     play(ROOT / "samples" / "visemes.fap", gif, small(frames=(0, 6)), bank=bank)
     assert len(read_video_frames(gif)) == 6
+
+
+def test_png_of_a_clip_is_a_contact_sheet(tmp_path, bank):
+    out = tmp_path / "sheet.png"
+    play(ROOT / "samples" / "surprise.fap", out, small(), bank=bank)
+    from PIL import Image
+
+    img = Image.open(out)
+    assert img.size == (4 * SMALL[0], 3 * (SMALL[1] + 18))  # 12 frames, 4 a row, a label under each
+    one = tmp_path / "one.png"
+    play(ROOT / "samples" / "surprise.fap", one, small(frames=(30, 31)), bank=bank)
+    assert Image.open(one).size == SMALL  # a single frame stays a plain picture

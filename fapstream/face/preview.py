@@ -10,24 +10,15 @@ from .bank import Bank
 def contact_sheet(bank: Bank, output: str, cell: tuple[int, int] = (256, 320), columns: int = 8, yaw: float = 0.0,
                   gl: str = "auto", labels: list[str] | None = None, label_height: int = 18) -> np.ndarray:
     """Render the neutral face and each entry (or the given labels) into a labelled grid; write and return it."""
-    from PIL import Image, ImageDraw
-
     from ..render import CameraSettings, Renderer, RenderSettings, save_png
+    from ..render.sheet import tile
 
     names = ["neutral"] + list(labels if labels is not None else bank.labels)
-    cols = max(1, min(columns, len(names)))
-    rows = -(-len(names) // cols)
     w, h = cell
     settings = RenderSettings(width=w, height=h, gl=gl, camera=CameraSettings(yaw_deg=yaw)).check()
-    sheet = Image.new("RGB", (cols * w, rows * (h + label_height)), (24, 24, 28))
-    draw = ImageDraw.Draw(sheet)
     with Renderer(bank.faces, bank.neutral, bank.face_part, bank.part_names, settings, bank.skin_vertices) as r:
-        for i, name in enumerate(names):
-            pos = bank.neutral if name == "neutral" else bank.neutral + bank.disp[bank.label_index(name)]
-            img = Image.fromarray(r.render(pos))
-            x, y = (i % cols) * w, (i // cols) * (h + label_height)
-            sheet.paste(img, (x, y))
-            draw.text((x + 6, y + h + 3), name, fill=(235, 235, 235))
-    arr = np.asarray(sheet)
+        images = [r.render(bank.neutral if name == "neutral" else bank.neutral + bank.disp[bank.label_index(name)])
+                  for name in names]
+    arr = tile(images, names, columns, label_height)
     save_png(arr, output)
     return arr

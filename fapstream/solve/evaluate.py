@@ -306,3 +306,36 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
         with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
             json.dump(data, fh, indent=1)
     return data, "\n\n".join(text)
+
+
+def truth_evaluation(meshes: str, bank: Bank, seed: int = 0, json_path: str | None = None) -> tuple[dict, str]:
+    """Accuracy, jitter and warm start of every solver on a ground-truth mesh sequence (.npz ``positions``)."""
+    import json
+    import os
+
+    from ..errors import FapstreamError
+
+    if not os.path.isfile(meshes):
+        raise FapstreamError(f"{meshes}: no such file")
+    try:
+        with np.load(meshes, allow_pickle=False) as z:
+            pos = np.asarray(z["positions"], np.float64)
+    except KeyError:
+        raise FapstreamError(f"{meshes}: expected an array 'positions' (frames x vertices x 3)") from None
+    except Exception as e:
+        raise FapstreamError(f"{meshes}: not a readable .npz ({e})") from None
+    if pos.ndim != 3 or pos.shape[1:] != (bank.V, 3):
+        raise FapstreamError(f"{meshes}: positions are {pos.shape}; bank {bank.name!r} needs (frames, {bank.V}, 3)")
+    truth = pos - bank.neutral[None]
+    rows = sequence_eval(bank, truth, seed=seed, floors=True)
+    warm = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed, floors=False)
+    data = {"meshes": os.path.abspath(meshes), "bank": bank.name, "frames": len(truth),
+            "sequence": [r.as_dict() for r in rows], "warm_start": [r.as_dict() for r in warm]}
+    text = (format_table(rows, f"{meshes} on bank {bank.name} ({len(truth)} frames), jitter relative to the truth's")
+            + "\n\n" + format_table(warm, "warm start"))
+    if json_path:
+        from ..atomic import atomic_path
+
+        with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
+            json.dump(data, fh, indent=1)
+    return data, text
