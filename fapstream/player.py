@@ -28,7 +28,7 @@ from .face.sources import load_bank
 from .info import fap_info
 from .mpeg4.fapfile import open_fap
 from .mpeg4.faps import FAPS
-from .mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES, FapToMotion
+from .mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
 from .mpeg4.timeline import output_frame_count, resample
 from .stream import StreamFrames, ignored_faps, solve_stream
 
@@ -184,8 +184,7 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
     settings = _render_settings(opts) if output is not None else None
     timings["prepare"] = time.perf_counter() - t0
 
-    conv = FapToMotion(bank.fp_ids, bank.fapu, masked=opts.masked, used=info.faps_used)
-    skipped = ignored_faps(bank, info.faps_used, conv, solver.movable)
+    skipped = ignored_faps(bank, info.faps_used, solver.movable)
     if skipped:
         log.warning("%s: ignoring FAPs this face cannot show: %s", fap_path,
                     "; ".join(f"{n} {FAPS[n - 1].name} ({why})" for n, why in skipped.items()))

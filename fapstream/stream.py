@@ -54,7 +54,7 @@ class SolvedStream:
                          mode=mode, shape=(self.frames,))
 
 
-def ignored_faps(bank: Bank, used: Iterable[int], conv: FapToMotion, movable: np.ndarray) -> dict[int, str]:
+def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[int, str]:
     """FAPs a stream uses that this bank cannot show, with the reason (reported once by the player)."""
     out = {}
     fp_row = {p: i for i, p in enumerate(bank.fp_ids)}

@@ -16,7 +16,7 @@ import os
 from functools import lru_cache
 
 from ..cache import cache_dir, digest
-from ..errors import BankError, ConfigError
+from ..errors import BankError, ConfigError, FapstreamError
 from .bank import FORMAT_VERSION, Bank, build_bank
 from .recipes import RIG, load_recipes
 from .rig import Rig
@@ -80,7 +80,7 @@ def _built_bank(rig_spec: str, recipes: str) -> Bank:
     bank = build_bank(rig, RIG if rec is None else rec)
     try:
         bank.save(path)
-    except OSError as e:  # a read-only cache is not fatal
+    except (OSError, FapstreamError) as e:  # a read-only cache is not fatal
         log.info("could not cache bank at %s: %s", path, e)
     return bank
 
@@ -93,7 +93,7 @@ def rig_fingerprint(rig: Rig) -> str:
         parts += [k, rig.targets[k].tobytes()]
     for side in sorted(rig.eye_vertices):
         parts += [side, rig.eye_vertices[side].tobytes(), rig.eye_centres[side].tobytes()]
-    parts += [repr(None if rig.pivot is None else rig.pivot.tolist()),
+    parts += [repr(None if rig.pivot is None else rig.pivot.tolist()), repr(rig.rig_bank),
               b"" if rig.skin_vertices is None else rig.skin_vertices.tobytes()]
     return digest(*parts)
 
