@@ -70,7 +70,7 @@ def speech() -> list[FapFrame]:
     rng = np.random.default_rng(7)
     syll = np.abs(np.sin(np.pi * 4.2 * t)) ** 1.5
     amp = 0.6 + 0.4 * rng.random(n // 6 + 2).repeat(6)[:n]
-    jaw = 330 * syll * amp
+    jaw = 480 * syll * amp
     env = np.clip(np.minimum(t / 0.3, (t[-1] - t) / 0.3), 0, 1)  # start and end at rest
     jaw *= env
     rounding = np.clip(np.sin(2 * np.pi * 0.9 * t + 1.0), 0, 1) * env  # "oo"/"oh" stretches
