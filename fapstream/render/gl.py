@@ -198,15 +198,20 @@ def _decide(name: str) -> tuple[str, str]:
                       "(libegl1, libgl1-mesa-dri) or OSMesa (libosmesa6)")
 
 
+def _already_selected(name: str) -> str:
+    """The committed platform if ``name`` is compatible with it; else the error (a process cannot switch)."""
+    if name in ("auto", _selected):
+        return _selected
+    raise RenderError(f"GL platform {_selected!r} is already initialised in this process; "
+                      f"cannot switch to {name!r} (render in a new process instead)")
+
+
 def resolve_platform(requested: str | None = "auto") -> str:
     """The platform :func:`select_platform` would use for ``requested``, without committing this process."""
     name = _normalise(requested)
     with _lock:
         if _selected is not None:
-            if name in ("auto", _selected):
-                return _selected
-            raise RenderError(f"GL platform {_selected!r} is already initialised in this process; "
-                              f"cannot switch to {name!r} (render in a new process instead)")
+            return _already_selected(name)
         return _decide(name)[0]
 
 
@@ -216,10 +221,7 @@ def select_platform(requested: str | None = "auto") -> str:
     name = _normalise(requested)
     with _lock:
         if _selected is not None:
-            if name in ("auto", _selected):
-                return _selected
-            raise RenderError(f"GL platform {_selected!r} is already initialised in this process; "
-                              f"cannot switch to {name!r} (render in a new process instead)")
+            return _already_selected(name)
         chosen, why = _decide(name)
         os.environ["PYOPENGL_PLATFORM"] = chosen
         _selected = chosen
