@@ -193,7 +193,8 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
 
     with tempfile.TemporaryDirectory(prefix="fapstream-") as tmp:
         bank_path = os.path.join(tmp, "bank.npz")
-        bank.save(bank_path)
+        if _render_workers(output, opts.workers, end - start) > 1:
+            bank.save(bank_path)  # only worker processes load the bank from a file; this process has it
         t1 = time.perf_counter()
         with open_fap(fap_path, strict=opts.strict) as reader:
             frames = _window(resample(reader, info.fps, fps_out), start, end)
@@ -273,6 +274,16 @@ def _check_output_kind(output: str, n: int) -> None:
 
 
 SHEET_FRAMES = 12  # frames a contact sheet shows, spread over the clip
+
+
+def _render_workers(output: str | None, workers: int | None, n: int) -> int:
+    """How many processes the render will use (the same rule :func:`render_clip` applies)."""
+    if output is None or _is_sheet(output, n):
+        return 0
+    from .render.clip import resolve_workers
+    from .render.video import output_kind
+
+    return resolve_workers(workers, n, output_kind(output))
 
 
 def _is_sheet(output: str, n: int) -> bool:
