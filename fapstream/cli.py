@@ -70,7 +70,7 @@ def _info_parser(sub) -> argparse.ArgumentParser:
 
 
 def _info_run(args) -> int:
-    from .info import fap_info
+    from .mpeg4.info import fap_info
 
     logging.getLogger("fapstream").setLevel(logging.ERROR)  # the summary lists the warnings itself
     info = fap_info(args.file, strict=args.strict)
@@ -120,9 +120,9 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
 
 
 def _bank_build(args) -> int:
-    from .face.bank import build_bank
-    from .face.recipes import RIG
-    from .face.sources import load_rig
+    from .bank.bank import build_bank
+    from .bank.recipes import RIG
+    from .bank.sources import load_rig
 
     rig = load_rig(args.rig)
     recipes = args.recipes or (RIG if args.rig.startswith("dir:") else "default")
@@ -133,7 +133,7 @@ def _bank_build(args) -> int:
 
 
 def _bank_info(args) -> int:
-    from .face.inspect import bank_summary
+    from .bank.summary import bank_summary
 
     d = bank_summary(_load_bank(args.bank))
     if args.json:
@@ -149,9 +149,9 @@ def _bank_info(args) -> int:
 
 
 def _bank_preview(args) -> int:
-    from .face.preview import contact_sheet
+    from .bank.preview import contact_sheet
 
-    from .config import parse_size
+    from .pipeline.config import parse_size
 
     w, h = _flag(parse_size, args.cell, "--cell")
     bank = _load_bank(args.bank)
@@ -161,7 +161,7 @@ def _bank_preview(args) -> int:
 
 
 def _load_bank(spec: str):
-    from .face.sources import load_bank
+    from .bank.sources import load_bank
 
     return load_bank(spec)
 
@@ -235,8 +235,8 @@ def play_options(args):
     """PlayOptions from parsed flags over an optional --config file."""
     from dataclasses import replace
 
-    from .config import SCHEMA, load_config, parse_background, parse_camera, parse_frames, parse_size
-    from .player import PlayOptions
+    from .pipeline.config import SCHEMA, load_config, parse_background, parse_camera, parse_frames, parse_size
+    from .pipeline.play import PlayOptions
 
     opts = load_config(args.config) if args.config else PlayOptions()
     ch = {}
@@ -281,8 +281,8 @@ def _flag(parse, value, flag):
 
 
 def _play_run(args) -> int:
-    from .player import play
-    from .progress import Progress
+    from .pipeline.play import play
+    from .util.progress import Progress
 
     opts = play_options(args)
     if opts.video and not args.output:
@@ -325,7 +325,7 @@ def _encode_parser(sub) -> argparse.ArgumentParser:
 
 
 def _encode_run(args) -> int:
-    from .encode import encode_file
+    from .bank.encode import encode_file
 
     n = encode_file(args.meshes, _load_bank(args.bank), args.output, fps=args.fps, rotations=not args.no_rotations)
     _say(args, f"wrote {args.output}: {n} frames")
@@ -403,8 +403,8 @@ def _batch_parser(sub) -> argparse.ArgumentParser:
 def _batch_run(args) -> int:
     import os
 
-    from .batch import default_summary_path, run_batch, show_paths, write_summary
-    from .config import load_batch
+    from .pipeline.batch import default_summary_path, run_batch, show_paths, write_summary
+    from .pipeline.config import load_batch
 
     batch = load_batch(args.file)
     overrides = {}
@@ -498,8 +498,8 @@ def _check_parser(sub) -> argparse.ArgumentParser:
 
 
 def _check_run(args) -> int:
-    from .check import check_frames, parse_frame_list
-    from .config import parse_tolerance
+    from .pipeline.goldens import check_frames, parse_frame_list
+    from .pipeline.config import parse_tolerance
 
     opts = play_options(args)
     frames = None

@@ -225,8 +225,8 @@ class WobbleSource:
 
 def _check_options(options, play_options: dict):
     """PlayOptions from ``options`` plus keyword play options spelled as in YAML (size="320x240", camera={"yaw": 30})."""
-    from .config import apply_mapping
-    from .player import PlayOptions
+    from .pipeline.config import apply_mapping
+    from .pipeline.play import PlayOptions
 
     opts = options or PlayOptions()
     if play_options:
@@ -236,17 +236,17 @@ def _check_options(options, play_options: dict):
 
 def check_fap_frames(fap, golden_dir, frames=None, tolerance=None, update: bool = False, failure_dir=None,
                      options=None, bank=None, **play_options):
-    """Render chosen frames of a .fap and compare them with the golden PNGs in ``golden_dir`` (see fapstream.check).
+    """Render chosen frames of a .fap and compare them with the golden PNGs in ``golden_dir`` (see fapstream.pipeline.goldens).
 
     ``frames``: output frame numbers (default: the goldens' own, or 3 spread over the clip); ``tolerance``: a
     :class:`Tolerance`, a mapping or ``"pixel=8,fraction=0.002,mean=1"``; ``bank``: a bank spec or a
-    :class:`~fapstream.face.bank.Bank` already in memory; other keywords are play options as in YAML
+    :class:`~fapstream.bank.bank.Bank` already in memory; other keywords are play options as in YAML
     (``size="320x240"``, ``camera={"yaw": 30}``, ``seed=1``). Returns a
-    :class:`~fapstream.check.CheckResult` (``.passed``, ``.frames``, ``.report()``); never raises on a mismatch.
+    :class:`~fapstream.pipeline.goldens.CheckResult` (``.passed``, ``.frames``, ``.report()``); never raises on a mismatch.
     """
     from dataclasses import replace
 
-    from .check import check_frames
+    from .pipeline.goldens import check_frames
 
     if isinstance(bank, (str, os.PathLike)):
         play_options = {**play_options, "bank": os.fspath(bank)}

@@ -11,7 +11,7 @@ import os
 import tempfile
 import time
 
-from fapstream.face import head
+from fapstream.head import build as head
 
 
 def main() -> int:

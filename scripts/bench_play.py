@@ -63,7 +63,7 @@ def _peak_mb() -> float:
 
 def run_fapplay(fap: str, size: str, workers: str) -> dict:
     """play() wall clock."""
-    from fapstream.player import PlayOptions, play
+    from fapstream.pipeline.play import PlayOptions, play
 
     w, h = (int(x) for x in size.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
@@ -75,10 +75,10 @@ def run_fapplay(fap: str, size: str, workers: str) -> dict:
 
 
 def _solved(fap: str, tmp: str):
-    from fapstream.face.sources import load_bank
+    from fapstream.bank.sources import load_bank
     from fapstream.mpeg4 import open_fap
     from fapstream.solve.base import make_solver
-    from fapstream.stream import StreamFrames, solve_stream
+    from fapstream.pipeline.frames import StreamFrames, solve_stream
 
     bank = load_bank("default")
     bank_path = os.path.join(tmp, "bank.npz")

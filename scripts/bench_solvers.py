@@ -16,8 +16,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from fapstream.encode import FapEncoder  # noqa: E402
-from fapstream.face.sources import load_bank  # noqa: E402
+from fapstream.bank.encode import FapEncoder  # noqa: E402
+from fapstream.bank.sources import load_bank  # noqa: E402
 from fapstream.mpeg4.motion import FapToMotion  # noqa: E402
 from fapstream.solve.base import make_solver  # noqa: E402
 from fapstream.solve.evaluate import fap_targets  # noqa: E402

@@ -24,9 +24,9 @@ def shrink(src: str, dst: Path) -> None:
 
 def main() -> None:
     """Render and write every picture."""
-    from fapstream.face.preview import contact_sheet
-    from fapstream.face.sources import load_bank
-    from fapstream.player import PlayOptions, play
+    from fapstream.bank.preview import contact_sheet
+    from fapstream.bank.sources import load_bank
+    from fapstream.pipeline.play import PlayOptions, play
 
     OUT.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:

@@ -23,7 +23,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fapstream.face import ict  # noqa: E402
+from fapstream.importers import ict  # noqa: E402
 from fapstream.face.fpcheck import check_fp_map  # noqa: E402
 from fapstream.mpeg4.fapu import fapu_from_points  # noqa: E402
 from fapstream.mpeg4.fdp import FP_IDS, feature_point  # noqa: E402

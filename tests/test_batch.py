@@ -12,12 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fapstream.batch import (JobResult, JobSpec, default_summary_path, prepare, resume_reason, run_batch, run_local,
+from fapstream.pipeline.batch import (JobResult, JobSpec, default_summary_path, prepare, resume_reason, run_batch, run_local,
                              show_paths)
 from fapstream.cli import main
-from fapstream.config import load_batch, load_config
+from fapstream.pipeline.config import load_batch, load_config
 from fapstream.errors import ConfigError
-from fapstream.player import PlayOptions, versions
+from fapstream.pipeline.play import PlayOptions, versions
 from fapstream.render import read_video_frames
 from fapstream.testing import load_png
 
@@ -336,7 +336,7 @@ def test_the_example_configs_are_valid():
 
 
 def test_the_default_config_is_the_defaults(tmp_path, capsys):
-    from fapstream.check import render_frames
+    from fapstream.pipeline.goldens import render_frames
 
     opts = load_config(str(ROOT / "configs" / "default.yaml"))
     assert replace(opts, camera={}, background=None) == PlayOptions()  # spelled-out defaults, nothing else

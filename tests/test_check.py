@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fapstream.check import default_frames, frame_file, parse_frame_list
+from fapstream.pipeline.goldens import default_frames, frame_file, parse_frame_list
 from fapstream.cli import main
 from fapstream.errors import ConfigError
-from fapstream.player import PlayOptions, play
+from fapstream.pipeline.play import PlayOptions, play
 from fapstream.testing import assert_fap_matches_golden, check_fap_frames, load_png
 
 ROOT = Path(__file__).resolve().parent.parent

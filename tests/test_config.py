@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from fapstream.config import load_batch, load_config
+from fapstream.pipeline.config import load_batch, load_config
 from fapstream.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from toyface import toy_rig
 
-from fapstream.face.bank import build_bank
+from fapstream.bank.bank import build_bank
 from fapstream.solve import evaluate as ev
 
 
@@ -38,7 +38,7 @@ def test_leave_one_out_and_table(banks):
 def test_fitness_plot(banks, tmp_path):
     _, key_bank = banks
     truth = ev.truth_sequence(banks[0], key_bank, frames=13, seed=2)
-    from fapstream.encode import FapEncoder
+    from fapstream.bank.encode import FapEncoder
     from fapstream.mpeg4.motion import FapToMotion
 
     t = ev.fap_targets(key_bank, FapToMotion(key_bank.fp_ids, key_bank.fapu), FapEncoder(key_bank, rotations=False),
@@ -55,7 +55,7 @@ def test_fitness_plot(banks, tmp_path):
 
 def test_eval_on_a_users_ground_truth_file(tmp_path, capsys):
     from fapstream.cli import main
-    from fapstream.face.sources import load_bank
+    from fapstream.bank.sources import load_bank
 
     bank = load_bank("default")
     rng = np.random.default_rng(0)

@@ -10,8 +10,8 @@ import pytest
 
 from fapstream.errors import BankError
 from fapstream.face.fpcheck import check_fp_map
-from fapstream.face.generic import load_mesh_dir
-from fapstream.face.meshio import read_mesh, read_obj, write_obj
+from fapstream.importers.meshdir import load_mesh_dir
+from fapstream.importers.meshio import read_mesh, read_obj, write_obj
 from fapstream.mpeg4.fapu import fapu_from_points
 
 TINY = Path(__file__).resolve().parent / "data" / "tinyrig"
@@ -78,7 +78,7 @@ def test_ignore_and_usemtl_parts(tiny):
 
 
 def test_ict_meshes_exported_as_a_folder(ict_dir, tmp_path):
-    from fapstream.face.ict import load_ict_rig
+    from fapstream.importers.ict import load_ict_rig
 
     ict = load_ict_rig(ict_dir)
     folder = tmp_path / "ictset"

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fapstream.face import head
-from fapstream.face.head_geometry import mirror_map
+from fapstream.head import build as head
+from fapstream.head.geometry import mirror_map
 from fapstream.face.aus import ACTION_UNITS, target_names
 from fapstream.face.fpcheck import check_fp_map
 from fapstream.face.rig import PART_NAMES
@@ -336,7 +336,7 @@ def test_emotions_and_visemes_stay_plausible(rig):
 
 
 def test_default_recipes_look_plausible_on_the_head(rig):
-    from fapstream.face.recipes import check_resolvable, load_recipes
+    from fapstream.bank.recipes import check_resolvable, load_recipes
 
     recipes = load_recipes("default")
     resolved = check_resolvable(recipes, rig.targets, rig.name)

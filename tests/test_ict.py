@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from fapstream.errors import BankError
-from fapstream.face import ict
+from fapstream.importers import ict
 from fapstream.face.aus import split_name, target_names
 from fapstream.face.fpcheck import check_fp_map
-from fapstream.face.ict import load_ict_meshes, load_ict_rig
+from fapstream.importers.ict import load_ict_meshes, load_ict_rig
 from fapstream.mpeg4.fapu import fapu_from_points
 from fapstream.mpeg4.fdp import FP_IDS, feature_point
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from fapstream.cli import main
-from fapstream.face.sources import load_bank
+from fapstream.bank.sources import load_bank
 from fapstream.mpeg4 import FapFrame, write_fap
-from fapstream.player import PlayOptions, play
+from fapstream.pipeline.play import PlayOptions, play
 from fapstream.render import probe_media, read_video_frames
 from fapstream.testing import assert_matches_golden
 

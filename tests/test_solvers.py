@@ -6,7 +6,7 @@ import pytest
 from toyface import toy_rig
 
 from fapstream.errors import ConfigError
-from fapstream.face.bank import build_bank
+from fapstream.bank.bank import build_bank
 from fapstream.mpeg4 import Expression, FapFrame, FapToMotion, Viseme
 from fapstream.solve.base import make_solver
 from fapstream.solve.reference import literal_paper_ga

@@ -1,4 +1,8 @@
-"""The MPEG-4 facial animation layer: FAP and FDP tables, FAPU, .fap files, FAP -> feature-point motion."""
+"""The MPEG-4 facial animation layer: FAP and FDP tables, FAPU, .fap files, FAP -> feature-point motion, and
+summaries of .fap files (:mod:`.info`).
+
+Pure: no rendering, no faces. May import: :mod:`fapstream.errors`, :mod:`fapstream.util`.
+"""
 
 from .fapfile import (Expression, FapFrame, FapHeader, FapReader, FapStream, Viseme, format_frame, open_fap,
                       parse_fap, read_fap, write_fap)

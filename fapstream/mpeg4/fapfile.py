@@ -419,7 +419,7 @@ def write_fap(target: str | os.PathLike | IO[str], frames: Iterable[FapFrame], f
         raise ValueError(f"fps must be a positive number, got {fps}")
     name = " ".join(str(name).split()) or "fapstream"
     if isinstance(target, (str, os.PathLike)):
-        from ..atomic import atomic_path
+        from ..util.atomic import atomic_path
 
         frames = list(frames) if nframes is None else frames
         count = len(frames) if nframes is None else nframes

@@ -13,6 +13,8 @@
 Nothing here imports OpenGL or pyrender until a :class:`Renderer` is created: the GL platform must be
 chosen first, once per process (see :mod:`fapstream.render.gl`; ``RenderSettings.gl`` = auto/egl/osmesa).
 Logs go to the ``fapstream.render`` logger.
+
+May import: :mod:`fapstream.errors` and :mod:`fapstream.util` only: the renderer knows meshes, not faces.
 """
 
 from .camera import CameraView, resolve_camera

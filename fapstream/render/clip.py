@@ -32,7 +32,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..atomic import atomic_path, check_writable_folder
+from ..util.atomic import atomic_path, check_writable_folder
 from ..errors import ConfigError, RenderError
 from . import gl
 from .settings import RenderSettings, check_size

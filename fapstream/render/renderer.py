@@ -169,20 +169,20 @@ class Renderer:
 
     def _open_gl(self, neutral: np.ndarray) -> None:
         t0 = time.perf_counter()
-        from . import _backend  # noqa: PLC0415 - imports pyrender, only now that the platform is fixed
+        from . import backend  # noqa: PLC0415 - imports pyrender, only now that the platform is fixed
 
-        pyrender = _backend.pyrender
+        pyrender = backend.pyrender
         s = self.settings
         w, h = s.size
-        ctx = _backend.create_context(self._platform, w, h)
+        ctx = backend.create_context(self._platform, w, h)
         self._state["ctx"] = ctx
-        info = _backend.gl_info()
+        info = backend.gl_info()
         if s.msaa > int(info["max_samples"]):
             raise RenderError(f"render.msaa={s.msaa}: this GL ({info['renderer']}) supports at most "
                               f"{info['max_samples']} samples")
-        renderer = _backend.LeanRenderer(w, h, s.msaa, s.shading)
+        renderer = backend.LeanRenderer(w, h, s.msaa, s.shading)
         self._state["renderer"] = renderer
-        self._ctx, self._lean, self._backend = ctx, renderer, _backend
+        self._ctx, self._lean, self._backend = ctx, renderer, backend
 
         scene = pyrender.Scene(bg_color=tuple(s.background) + (1.0,), ambient_light=(s.ambient,) * 3)
         self._fill_buffer(neutral)

@@ -2,7 +2,7 @@
 
 Video and GIF frames stream through a pipe into imageio-ffmpeg's bundled ffmpeg, so memory does not grow
 with clip length. Every output is written under a temporary name in the target folder and renamed only
-when it is complete (:mod:`fapstream.atomic`): an interrupted or failed render leaves nothing at the target.
+when it is complete (:mod:`fapstream.util.atomic`): an interrupted or failed render leaves nothing at the target.
 An audio track is muxed in at the end, when the frame count is known, padded with silence or cut so that
 it lasts exactly frames / fps.
 """
@@ -24,7 +24,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..atomic import atomic_path, check_writable_folder, temp_path_for
+from ..util.atomic import atomic_path, check_writable_folder, temp_path_for
 from ..errors import ConfigError, FapstreamError, RenderError
 from .settings import check_size
 
@@ -182,7 +182,7 @@ class FrameWriter:
 
 
 class _Atomic:
-    """An :func:`~fapstream.atomic.atomic_path` held open across calls: commit renames, discard removes."""
+    """An :func:`~fapstream.util.atomic.atomic_path` held open across calls: commit renames, discard removes."""
 
     def __init__(self, target: str):
         self._cm = atomic_path(target)

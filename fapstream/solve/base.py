@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ..face.bank import Bank
+from ..bank.bank import Bank
 from ..mpeg4.motion import FrameTargets
 
 

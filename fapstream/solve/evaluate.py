@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from ..encode import FapEncoder
-from ..face.bank import Bank
+from ..bank.encode import FapEncoder
+from ..bank.bank import Bank
 from ..mpeg4.motion import FapToMotion, FrameTargets
 from .base import make_solver
 
@@ -264,8 +264,8 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
     """The whole evaluation on each rig's two banks (rig units, key expressions); returns (data, text)."""
     import json
 
-    from ..face.bank import build_bank
-    from ..face.sources import load_rig
+    from ..bank.bank import build_bank
+    from ..bank.sources import load_rig
 
     data: dict = {"frames": frames, "seed": seed, "rigs": {}}
     text = []
@@ -301,7 +301,7 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
             plot_history(hist, plot_path, f"ga-paper on the {rig.name} key-expression bank: best fitness")
             data["fitness_history"] = {k: np.asarray(v).tolist() for k, v in hist.items()}
     if json_path:
-        from ..atomic import atomic_path
+        from ..util.atomic import atomic_path
 
         with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
             json.dump(data, fh, indent=1)
@@ -334,7 +334,7 @@ def truth_evaluation(meshes: str, bank: Bank, seed: int = 0, json_path: str | No
     text = (format_table(rows, f"{meshes} on bank {bank.name} ({len(truth)} frames), jitter relative to the truth's")
             + "\n\n" + format_table(warm, "warm start"))
     if json_path:
-        from ..atomic import atomic_path
+        from ..util.atomic import atomic_path
 
         with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
             json.dump(data, fh, indent=1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..face.bank import Bank
+from ..bank.bank import Bank
 from .base import Problem
 from .ga_paper import subgoals
 from .kernels import _fitness, _length_sum, pick3

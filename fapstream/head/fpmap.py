@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .head_geometry import HAIR_AXIS_Z, MOUTH_W, N_EYE, N_MOUTH, PART_LIST, HeadGeometry, cast_front
-from .head_sdf import raycast, skin_sdf
+from .geometry import HAIR_AXIS_Z, MOUTH_W, N_EYE, N_MOUTH, PART_LIST, HeadGeometry, cast_front
+from .sdf import raycast, skin_sdf
 
 # left point -> right point (the map is built for the left and mirrored)
 _PAIRS = {"2.4": "2.5", "2.6": "2.7", "2.8": "2.9", "2.11": "2.12", "2.13": "2.14", "3.1": "3.2", "3.3": "3.4",

@@ -47,9 +47,9 @@ import yaml
 from ..errors import BankError
 from ..mpeg4.fapu import REQUIRED_FPS
 from ..mpeg4.fdp import FP_IDS
-from .fpcheck import check_fp_map
+from ..face.fpcheck import check_fp_map
 from .meshio import MESH_SUFFIXES, MeshData, read_mesh
-from .rig import PART_NAMES, Rig
+from ..face.rig import PART_NAMES, Rig
 
 log = logging.getLogger(__name__)
 
@@ -59,13 +59,13 @@ _SECTIONS = {"fp", "neutral", "name", "units", "ignore", "parts", "eyes", "pivot
 
 
 def _load_yaml(path: Path):
-    """Parse the FP-map YAML; keys keep their line numbers where fapstream.yamlio is available."""
+    """Parse the FP-map YAML; keys keep their line numbers where fapstream.util.yamlio is available."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise BankError(f"{path}: cannot read the FP map ({getattr(e, 'strerror', None) or e})") from None
     try:
-        from ..yamlio import load_yaml
+        from ..util.yamlio import load_yaml
     except ImportError:  # pragma: no cover - yamlio ships with the package; plain YAML still works
         load_yaml = None
     try:

@@ -15,11 +15,11 @@ import logging
 import os
 from functools import lru_cache
 
-from ..cache import cache_dir, digest
+from ..util.cache import cache_dir, digest
 from ..errors import BankError, ConfigError, FapstreamError
 from .bank import FORMAT_VERSION, Bank, build_bank
 from .recipes import RIG, load_recipes
-from .rig import Rig
+from ..face.rig import Rig
 
 log = logging.getLogger(__name__)
 
@@ -28,15 +28,15 @@ def load_rig(spec: str) -> Rig:
     """A rig by its word: ``default``, ``ict:PATH`` or ``dir:PATH``."""
     kind, _, path = spec.partition(":")
     if spec == "default":
-        from .head import default_rig
+        from ..head.build import default_rig
 
         return default_rig()
     if kind == "ict" and path:
-        from .ict import load_ict_rig
+        from ..importers.ict import load_ict_rig
 
         return load_ict_rig(path)
     if kind == "dir" and path:
-        from .generic import load_mesh_dir
+        from ..importers.meshdir import load_mesh_dir
 
         return load_mesh_dir(path)
     raise ConfigError(f"rig {spec!r}: expected default, ict:PATH or dir:PATH")

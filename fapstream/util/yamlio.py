@@ -7,7 +7,7 @@ import re
 
 import yaml
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 
 class LineDict(dict):

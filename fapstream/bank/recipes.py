@@ -11,8 +11,8 @@ from typing import Mapping
 
 from ..errors import BankError, ConfigError
 from ..mpeg4.faps import EXPRESSIONS, VISEMES
-from ..yamlio import line_of, load_yaml
-from .aus import split_name
+from ..util.yamlio import line_of, load_yaml
+from ..face.aus import split_name
 
 log = logging.getLogger(__name__)
 

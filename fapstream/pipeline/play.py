@@ -2,7 +2,7 @@
 
 Everything that can be checked (input file, bank, size, output folder, codec, audio) is checked
 before the first frame is solved. The stream is solved first into a compact record file (see
-:mod:`fapstream.stream`), then rendered by ``workers`` processes and joined. Every output is written
+:mod:`fapstream.pipeline.frames`), then rendered by ``workers`` processes and joined. Every output is written
 to a temporary name and renamed at the end, so a failed or interrupted play leaves nothing at the
 target path; a JSON manifest beside the output records what was done.
 """
@@ -20,17 +20,17 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from .atomic import check_writable_folder
-from .errors import ConfigError, FapstreamError
-from .face.bank import Bank
-from .face.sources import load_bank
-from .info import fap_info
-from .mpeg4.fapfile import open_fap
-from .mpeg4.faps import FAPS
-from .mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
-from .mpeg4.timeline import output_frame_count, resample
-from .stream import StreamFrames, ignored_faps, solve_stream
+from .. import __version__
+from ..util.atomic import check_writable_folder
+from ..errors import ConfigError, FapstreamError
+from ..bank.bank import Bank
+from ..bank.sources import load_bank
+from ..mpeg4.info import fap_info
+from ..mpeg4.fapfile import open_fap
+from ..mpeg4.faps import FAPS
+from ..mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
+from ..mpeg4.timeline import output_frame_count, resample
+from .frames import StreamFrames, ignored_faps, solve_stream
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +63,7 @@ class PlayOptions:
 
     def check(self) -> "PlayOptions":
         """Validate the options that need no files; raise ConfigError naming the option."""
-        from .render.settings import check_size
+        from ..render.settings import check_size
 
         check_size(*self.size)
         if self.masked not in MASKED_POLICIES:
@@ -116,7 +116,7 @@ def versions() -> dict:
     try:
         import subprocess
 
-        from .render.video import ffmpeg_exe
+        from ..render.video import ffmpeg_exe
 
         first = subprocess.run([ffmpeg_exe(), "-version"], capture_output=True, text=True, timeout=10).stdout
         out["ffmpeg"] = first.split("\n", 1)[0].split(" ")[2]
@@ -174,11 +174,11 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
     if opts.audio is not None:
         if not os.path.isfile(opts.audio):
             raise FapstreamError(f"{opts.audio}: no such audio file")
-        from .render.video import check_audio
+        from ..render.video import check_audio
 
         check_audio(opts.audio)
     bank = bank or load_bank(opts.bank)
-    from .solve.base import make_solver
+    from ..solve.base import make_solver
 
     solver = make_solver(opts.solver, bank, seed=opts.seed, **opts.solver_options)
     settings = _render_settings(opts) if output is not None else None
@@ -218,7 +218,7 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
             timings["render"] = time.perf_counter() - t3
         elif output is not None:
             t3 = time.perf_counter()
-            from .render.clip import render_clip
+            from ..render.clip import render_clip
 
             res = render_clip(source, bank.faces, bank.neutral, bank.face_part, bank.part_names, settings, output,
                               fps=fps_out, workers=opts.workers, audio=opts.audio,
@@ -264,11 +264,11 @@ def _window(frames, start: int, end: int):
 
 
 def _check_output_kind(output: str, n: int) -> None:
-    from .render.video import output_kind
+    from ..render.video import output_kind
 
     kind = output_kind(output)  # raises for an unknown extension
     if kind == "video" or kind == "gif":
-        from .render.video import check_encoder
+        from ..render.video import check_encoder
 
         check_encoder("libx264" if kind == "video" else "gif")
 
@@ -280,23 +280,23 @@ def _render_workers(output: str | None, workers: int | None, n: int) -> int:
     """How many processes the render will use (the same rule :func:`render_clip` applies)."""
     if output is None or _is_sheet(output, n):
         return 0
-    from .render.clip import resolve_workers
-    from .render.video import output_kind
+    from ..render.clip import resolve_workers
+    from ..render.video import output_kind
 
     return resolve_workers(workers, n, output_kind(output))
 
 
 def _is_sheet(output: str, n: int) -> bool:
     """A .png output of more than one frame is a contact sheet."""
-    from .render.video import output_kind
+    from ..render.video import output_kind
 
     return output_kind(output) == "png" and n > 1
 
 
 def _write_sheet(source, bank: Bank, settings, output: str, start: int) -> None:
     """Render a few frames spread over the clip and tile them, labelled with their frame numbers."""
-    from .render import Renderer, save_png
-    from .render.sheet import tile
+    from ..render import Renderer, save_png
+    from ..render.sheet import tile
 
     n = len(source)
     picks = sorted(set(int(round(x)) for x in np.linspace(0, n - 1, min(n, SHEET_FRAMES))))
@@ -307,7 +307,7 @@ def _write_sheet(source, bank: Bank, settings, output: str, start: int) -> None:
 
 
 def _render_settings(opts: PlayOptions):
-    from .render.settings import CameraSettings, RenderSettings
+    from ..render.settings import CameraSettings, RenderSettings
 
     cam = dict(opts.camera)
     unknown = set(cam) - {"yaw_deg", "pitch_deg", "distance", "fov_deg", "target", "margin"}
@@ -329,7 +329,7 @@ def _framing_vertices(bank: Bank) -> np.ndarray | None:
 
 def _gl_platform() -> str | None:
     try:
-        from .render.gl import selected_platform
+        from ..render.gl import selected_platform
 
         return selected_platform()
     except Exception:
@@ -341,7 +341,7 @@ def _jsonable(obj):
 
 
 def _write_json(path: str, data: dict) -> None:
-    from .atomic import atomic_path
+    from ..util.atomic import atomic_path
 
     with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
         json.dump(data, fh, indent=2)

@@ -6,9 +6,9 @@ the generator's source, so a code change rebuilds it and a damaged cache file is
 
 What it is: a stylised adult head in centimetres, MPEG-4 axes (x toward the face's own left, y up,
 z out of the face), y = 0 at the pupils and z = 0 at the ear canals. Skin, lids, lips and the mouth bag
-are one closed surface (see :mod:`head_geometry`); eyeballs (sclera, iris, pupil), teeth, tongue and
+are one closed surface (see :mod:`geometry`); eyeballs (sclera, iris, pupil), teeth, tongue and
 ears are separate closed meshes. Its shape targets are the action units of :mod:`aus`, made by the
-muscle model of :mod:`muscles`; all 84 FDP feature points are mapped (:mod:`head_fp`).
+muscle model of :mod:`muscles`; all 84 FDP feature points are mapped (:mod:`fpmap`).
 """
 
 from __future__ import annotations
@@ -22,16 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_path
-from ..cache import cache_dir
+from ..util.atomic import atomic_path
+from ..util.cache import cache_dir
 from ..mpeg4.fapu import fapu_from_points
-from . import head_fp, head_geometry, head_sdf, muscles
-from .head_geometry import PART_LIST, build_head_geometry
-from .rig import PART_NAMES, Rig
+from . import fpmap, geometry, muscles, sdf
+from .geometry import PART_LIST, build_head_geometry
+from ..face.rig import PART_NAMES, Rig
 
 GENERATOR_VERSION = "1.0"
 RIG_NAME = "fapstream-head"
-_SOURCES = (head_sdf, head_geometry, muscles, head_fp)
+_SOURCES = (sdf, geometry, muscles, fpmap)
 
 _lock = threading.Lock()
 _memory: dict[str, Rig] = {}
@@ -40,7 +40,7 @@ _memory: dict[str, Rig] = {}
 @functools.lru_cache(maxsize=1)
 def generator_key() -> str:
     """Hash (hex, 16 chars) of the generator's source code and version: the disk cache's key."""
-    from . import aus, rig
+    from ..face import aus, rig
 
     h = hashlib.sha256(GENERATOR_VERSION.encode())
     for f in [m.__file__ for m in _SOURCES + (aus, rig)] + [__file__]:
@@ -49,7 +49,7 @@ def generator_key() -> str:
 
 
 def cache_path() -> Path:
-    """The cache file of the current generator (in :func:`fapstream.cache.cache_dir`)."""
+    """The cache file of the current generator (in :func:`fapstream.util.cache.cache_dir`)."""
     return cache_dir() / f"head-{generator_key()}.npz"
 
 
@@ -77,14 +77,14 @@ def build_head_rig() -> Rig:
     """Generate the built-in head rig from scratch (no cache); deterministic."""
     geo = build_head_geometry()
     targets = muscles.action_units(geo)
-    fp = head_fp.feature_points(geo)
+    fp = fpmap.feature_points(geo)
     V = geo.V
     part_index = np.array([PART_NAMES.index(p) for p in PART_LIST], np.int16)
     eye_vertices = {s: np.sort(geo.groups[f"eyeball_{s}"]).astype(np.int64) for s in ("L", "R")}
     eye_centres = {s: np.asarray(geo.eye[s]["centre"], float).copy() for s in ("L", "R")}
     fapu = fapu_from_points({k: V[v] for k, v in fp.items()})
     meta = {
-        "generator": "fapstream.face.head",
+        "generator": "fapstream.head.build",
         "generator_version": GENERATOR_VERSION,
         "generator_key": generator_key(),
         "vertices": int(len(V)),
@@ -92,9 +92,9 @@ def build_head_rig() -> Rig:
         "targets": len(targets),
         "feature_points": len(fp),
         "fapu": fapu.as_dict(),
-        "eye_radius": float(head_geometry.EYE_RADIUS),
-        "lid_rim_radius": float(head_geometry.RIM_RADIUS),
-        "jaw_hinge": [float(v) for v in head_geometry.JAW_HINGE],
+        "eye_radius": float(geometry.EYE_RADIUS),
+        "lid_rim_radius": float(geometry.RIM_RADIUS),
+        "jaw_hinge": [float(v) for v in geometry.JAW_HINGE],
     }
     rig = Rig(
         name=RIG_NAME,
@@ -106,7 +106,7 @@ def build_head_rig() -> Rig:
         part_names=tuple(PART_NAMES),
         eye_vertices=eye_vertices,
         eye_centres=eye_centres,
-        pivot=np.asarray(head_geometry.PIVOT, float).copy(),
+        pivot=np.asarray(geometry.PIVOT, float).copy(),
         skin_vertices=_skin_vertices(geo, V),
         units="cm",
         meta=meta,

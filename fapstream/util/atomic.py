@@ -7,7 +7,7 @@ import os
 import secrets
 from typing import Iterator
 
-from .errors import FapstreamError
+from ..errors import FapstreamError
 
 
 def temp_path_for(target: str | os.PathLike) -> str:

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .mpeg4.fapfile import open_fap
-from .mpeg4.faps import FAPS, N_FAPS
+from .fapfile import open_fap
+from .faps import FAPS, N_FAPS
 
 
 @dataclass

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, FapstreamError
-from .player import PlayOptions
+from ..errors import ConfigError, FapstreamError
+from .play import PlayOptions
 
 log = logging.getLogger(__name__)
 
@@ -69,7 +69,7 @@ def parse_frame_list(value) -> list[int]:
 def parse_tolerance_text(value):
     """A :class:`~fapstream.testing.Tolerance` from ``"pixel=8,fraction=0.002,mean=1"``, a mapping, an int or a Tolerance."""
     from .config import parse_tolerance
-    from .testing import DEFAULT_TOLERANCE, Tolerance
+    from ..testing import DEFAULT_TOLERANCE, Tolerance
 
     if value is None:
         return DEFAULT_TOLERANCE
@@ -96,7 +96,7 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def pixel_options(opts: PlayOptions) -> dict:
     """The options that decide the pixels, as JSON values (what ``golden.json`` records)."""
-    from .player import _jsonable
+    from .play import _jsonable
 
     d = _jsonable(asdict(opts))
     return {k: d[k] for k in PIXEL_OPTIONS}
@@ -114,9 +114,9 @@ class RenderedFrames:
 
 def output_range(fap_path: str, opts: PlayOptions) -> tuple[int, int, object]:
     """(start, end, FapInfo) of the output frames ``opts`` select from a .fap (end exclusive)."""
-    from .info import fap_info
-    from .mpeg4.timeline import output_frame_count
-    from .player import _frame_range
+    from ..mpeg4.info import fap_info
+    from ..mpeg4.timeline import output_frame_count
+    from .play import _frame_range
 
     if not os.path.isfile(fap_path):
         raise FapstreamError(f"{fap_path}: no such .fap file")
@@ -130,13 +130,13 @@ def output_range(fap_path: str, opts: PlayOptions) -> tuple[int, int, object]:
 
 def render_frames(fap_path: str | os.PathLike, frames, options: PlayOptions | None = None, bank=None) -> RenderedFrames:
     """Render only the given output frames of a .fap with the player's solve and renderer settings."""
-    from .face.sources import load_bank
-    from .mpeg4.fapfile import open_fap
-    from .mpeg4.timeline import resample
-    from .player import _framing_vertices, _render_settings, _window
-    from .render.renderer import Renderer
-    from .solve.base import make_solver
-    from .stream import StreamFrames, solve_stream
+    from ..bank.sources import load_bank
+    from ..mpeg4.fapfile import open_fap
+    from ..mpeg4.timeline import resample
+    from .play import _framing_vertices, _render_settings, _window
+    from ..render.renderer import Renderer
+    from ..solve.base import make_solver
+    from .frames import StreamFrames, solve_stream
 
     opts = replace(options or PlayOptions(), video=True).check()
     fap_path = os.fspath(fap_path)
@@ -283,7 +283,7 @@ def _notes(info: dict | None, opts: PlayOptions, rendered: RenderedFrames, fap_h
     """What differs between how the goldens were made and this check (said once, so a failure is explained)."""
     if info is None:
         return [f"{golden_dir} has no {GOLDEN_JSON}; cannot tell which options the goldens were made with"]
-    from .player import versions
+    from .play import versions
 
     notes = []
     old = info.get("options") or {}
@@ -303,7 +303,7 @@ def _notes(info: dict | None, opts: PlayOptions, rendered: RenderedFrames, fap_h
 
 def _write_golden_info(golden_dir: Path, fap: str, fap_hash: str, frames: list[int], opts: PlayOptions,
                        rendered: RenderedFrames) -> None:
-    from .player import _gl_platform, _write_json, versions
+    from .play import _gl_platform, _write_json, versions
 
     _write_json(str(golden_dir / GOLDEN_JSON), {
         "format": GOLDEN_FORMAT,
@@ -328,7 +328,7 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
     ``-expected.png`` and ``-diff.png`` into ``failure_dir`` (default ``golden_dir/_failures``).
     Update makes the folder hold exactly this check's frames (other ``frame_*.png`` are removed).
     """
-    from .testing import compare_images, default_failure_dir, difference_image, load_png, save_png
+    from ..testing import compare_images, default_failure_dir, difference_image, load_png, save_png
 
     t0 = time.perf_counter()
     opts = options or PlayOptions()

@@ -28,10 +28,10 @@ import os
 import re
 from dataclasses import dataclass, field, fields, replace
 
-from .errors import ConfigError
-from .mpeg4.motion import MASKED_POLICIES
-from .player import PlayOptions
-from .yamlio import line_of, load_yaml
+from ..errors import ConfigError
+from ..mpeg4.motion import MASKED_POLICIES
+from .play import PlayOptions
+from ..util.yamlio import line_of, load_yaml
 
 GL_CHOICES = ("auto", "egl", "osmesa")
 X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower", "veryslow")
@@ -196,7 +196,7 @@ def _workers(value, where):
 
 
 def _solver(value, where):
-    from .solve.base import solver_names
+    from ..solve.base import solver_names
 
     return _choice(solver_names())(value, where)
 

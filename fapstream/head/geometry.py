@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import ConvexHull, cKDTree
 
-from .head_sdf import EYE_CENTRE, EYE_RADIUS, LID_SHELL, raycast, skin_sdf
+from .sdf import EYE_CENTRE, EYE_RADIUS, LID_SHELL, raycast, skin_sdf
 
 ORIGIN = np.array([0.0, 0.5, 0.5])  # ray origin for the skin; the head is star-shaped around it
 

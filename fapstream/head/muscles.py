@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .aus import ACTION_UNITS
-from .head_sdf import skin_sdf
-from .head_geometry import JAW_HINGE, MOUTH_W, MOUTH_Y, MOUTH_Z, MX, N_EYE, N_MOUTH, HeadGeometry
+from ..face.aus import ACTION_UNITS
+from .sdf import skin_sdf
+from .geometry import JAW_HINGE, MOUTH_W, MOUTH_Y, MOUTH_Z, MX, N_EYE, N_MOUTH, HeadGeometry
 
 MOUTH_CORNER = np.array([MOUTH_W, MOUTH_Y + 0.03, 9.27])
 

@@ -14,7 +14,7 @@ from ..errors import RenderError
 from .gl import load_pyrender, selected_platform
 
 if selected_platform() is None:  # pragma: no cover - guarded by Renderer
-    raise RenderError("internal error: fapstream.render._backend imported before a GL platform was chosen")
+    raise RenderError("internal error: fapstream.render.backend imported before a GL platform was chosen")
 
 pyrender = load_pyrender(selected_platform())
 

@@ -11,10 +11,10 @@ import zipfile
 
 import numpy as np
 
-from .atomic import atomic_path
-from .errors import ConfigError
-from .face.bank import Bank
-from .face.meshio import write_obj
+from ..util.atomic import atomic_path
+from ..errors import ConfigError
+from ..bank.bank import Bank
+from ..importers.meshio import write_obj
 
 
 def check_mesh_target(target: str) -> str:

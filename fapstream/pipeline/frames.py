@@ -15,12 +15,12 @@ from typing import Callable, Iterable
 
 import numpy as np
 
-from .face.bank import Bank
-from .face.pose import apply_pose
-from .mpeg4.fapfile import FapFrame
-from .mpeg4.faps import FAPS
-from .mpeg4.motion import FapToMotion, FrameTargets
-from .solve.base import Solver
+from ..bank.bank import Bank
+from ..face.pose import apply_pose
+from ..mpeg4.fapfile import FapFrame
+from ..mpeg4.faps import FAPS
+from ..mpeg4.motion import FapToMotion, FrameTargets
+from ..solve.base import Solver
 
 log = logging.getLogger(__name__)
 
@@ -160,7 +160,7 @@ class StreamFrames:
         return pos.astype(np.float32)
 
     def _rbf_disp(self, r) -> np.ndarray:
-        from .solve.base import make_solver
+        from ..solve.base import make_solver
 
         if self._rbf is None:
             self._rbf = make_solver("rbf", self.bank)

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..atomic import atomic_path
+from ..util.atomic import atomic_path
 from ..errors import BankError
 from ..mpeg4.fapu import Fapu, fapu_from_points
 from .recipes import RIG, Recipes, check_resolvable, load_recipes, resolve
 from .regions import REGION_NAMES, region_weights
-from .rig import Rig
+from ..face.rig import Rig
 
 FORMAT = "fapstream-bank"
 FORMAT_VERSION = 1
@@ -94,7 +94,7 @@ class Bank:
         """(V,) share of a head rotation each vertex follows (1 on the head, easing to 0 down the neck)."""
         cached = self.__dict__.get("_head_follow")
         if cached is None:
-            from .pose import neck_weights
+            from ..face.pose import neck_weights
 
             fp = dict(zip(self.fp_ids, self.fp_vertex))
             chin = self.neutral[fp["2.1"]] if "2.1" in fp else None

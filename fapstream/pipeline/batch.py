@@ -1,8 +1,8 @@
-"""Batch renders: every job of a YAML batch file (see :mod:`fapstream.config`), locally or on a dask cluster.
+"""Batch renders: every job of a YAML batch file (see :mod:`fapstream.pipeline.config`), locally or on a dask cluster.
 
-The whole file is parsed and checked first (:func:`~fapstream.config.load_batch` plus the golden folders
+The whole file is parsed and checked first (:func:`~fapstream.pipeline.config.load_batch` plus the golden folders
 here), so a typo stops the batch before anything renders. Then each job runs :func:`run_job` in a worker
-process: it plays the job with :func:`fapstream.player.play` (outputs are atomic, so a failed job leaves
+process: it plays the job with :func:`fapstream.pipeline.play.play` (outputs are atomic, so a failed job leaves
 nothing at its output path), runs the job's golden check if it has one, and returns a small
 :class:`JobResult`. A job's failure (corrupt .fap, a bank that does not load, undecodable audio, a render
 error, a golden mismatch) is caught in the worker and reported; the other jobs still run.
@@ -38,10 +38,10 @@ import traceback
 from dataclasses import asdict, dataclass, field, replace
 from typing import Callable
 
-from .atomic import atomic_path
+from ..util.atomic import atomic_path
 from .config import Batch, Job, load_batch
-from .errors import ConfigError, FapstreamError
-from .player import PlayOptions, manifest_path_for, versions
+from ..errors import ConfigError, FapstreamError
+from .play import PlayOptions, manifest_path_for, versions
 
 log = logging.getLogger(__name__)
 
@@ -112,7 +112,7 @@ class JobResult:
 
 def file_fingerprint(path: str) -> dict:
     """Size, mtime and SHA-256 of a file: how --resume tells whether an input changed."""
-    from .check import file_sha256
+    from .goldens import file_sha256
 
     st = os.stat(path)
     return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "sha256": file_sha256(path)}
@@ -136,14 +136,14 @@ def _same_file(recorded: dict | None, path: str) -> bool:
         return False
     if st.st_mtime_ns == recorded.get("mtime_ns"):
         return True
-    from .check import file_sha256
+    from .goldens import file_sha256
 
     return file_sha256(path) == recorded.get("sha256")  # touched but unchanged (a fresh checkout, a copy)
 
 
 def options_record(opts: PlayOptions) -> dict:
     """A job's options as the manifest records them, minus the ones that cannot change the output."""
-    from .player import _jsonable
+    from .play import _jsonable
 
     d = _jsonable(asdict(opts))
     for k in RESUME_IGNORES:
@@ -152,7 +152,7 @@ def options_record(opts: PlayOptions) -> dict:
 
 
 def _outputs_exist(job: Job, manifest: dict) -> bool:
-    from .render.video import output_kind
+    from ..render.video import output_kind
 
     if job.output:
         if output_kind(job.output) == "png-sequence":
@@ -254,7 +254,7 @@ def _prepare_folders(job: Job) -> None:
 
 def _record_batch_info(manifest_path: str, spec: JobSpec) -> None:
     """Add what --resume needs (input fingerprints) to the manifest the player wrote."""
-    from .player import _write_json
+    from .play import _write_json
 
     with open(manifest_path, encoding="utf-8") as fh:
         manifest = json.load(fh)
@@ -277,7 +277,7 @@ def run_job(spec: JobSpec) -> JobResult:
                 # daemonic processes (dask's workers) may not start the player's render processes
                 opts = replace(opts, workers=1)
             if spec.render:
-                from .player import play
+                from .play import play
 
                 _prepare_folders(job)
                 played = play(job.input, job.output, opts)
@@ -291,7 +291,7 @@ def run_job(spec: JobSpec) -> JobResult:
                     with open(res.manifest, encoding="utf-8") as fh:
                         res.frames = json.load(fh).get("frames")
             if job.golden:
-                from .check import check_frames
+                from .goldens import check_frames
 
                 checked = check_frames(job.input, job.golden, frames=job.golden_frames,
                                        tolerance=job.tolerance or None, update=spec.update_goldens, options=opts)
@@ -361,7 +361,7 @@ def run_local(specs: list[JobSpec], parallel: int, on_result: Callable[[JobResul
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    from .render.clip import cpu_count
+    from ..render.clip import cpu_count
 
     ctx = mp.get_context("spawn")
     lp_threads = max(1, cpu_count() // parallel) if parallel > 1 else None
@@ -562,7 +562,7 @@ def run_batch(batch: Batch | str, executor: str = "local", jobs: int | None = No
               on_result: Callable[[JobResult], None] | None = None, log_level: int = logging.WARNING,
               _func: Callable[[JobSpec], JobResult] = run_job) -> BatchReport:
     """Run every job of a batch (a Batch or a batch file path) and report each; never stops at a failed job."""
-    from .render.clip import cpu_count
+    from ..render.clip import cpu_count
 
     if isinstance(batch, str):
         batch = load_batch(batch)

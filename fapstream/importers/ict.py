@@ -44,9 +44,9 @@ import yaml
 
 from ..errors import BankError
 from ..mpeg4.fdp import FP_IDS
-from .aus import target_names
+from ..face.aus import target_names
 from .meshio import MeshData, parse_obj_faces, parse_obj_vertices, read_obj
-from .rig import Rig
+from ..face.rig import Rig
 
 log = logging.getLogger(__name__)
 
@@ -332,7 +332,7 @@ def _parse_sources(src: _Sources) -> IctMeshes:
 
 
 def _cache_key(src: _Sources) -> str:
-    from ..cache import digest
+    from ..util.cache import digest
 
     parts = [LOADER_VERSION, src.neutral, src.archive or "", sorted(src.loose.items())]
     for f in src.files():
@@ -343,7 +343,7 @@ def _cache_key(src: _Sources) -> str:
 
 
 def _cache_file(src: _Sources, key: str) -> Path | None:
-    from ..cache import cache_dir, digest
+    from ..util.cache import cache_dir, digest
 
     try:
         # the name starts with a digest of where the files are, so a rebuild can drop stale entries

@@ -12,11 +12,11 @@ from typing import Iterator
 
 import numpy as np
 
-from .face.bank import Bank
-from .face.pose import head_angles, rigid_rotation, rotation_matrix
-from .mpeg4.fapfile import FapFrame
-from .mpeg4.faps import FAPS, LINEAR
-from .mpeg4.fapu import AU_RAD
+from .bank import Bank
+from ..face.pose import head_angles, rigid_rotation, rotation_matrix
+from ..mpeg4.fapfile import FapFrame
+from ..mpeg4.faps import FAPS, LINEAR
+from ..mpeg4.fapu import AU_RAD
 
 
 class FapEncoder:
@@ -76,8 +76,8 @@ def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, 
     """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file."""
     import os
 
-    from .errors import FapstreamError
-    from .mpeg4.fapfile import write_fap
+    from ..errors import FapstreamError
+    from ..mpeg4.fapfile import write_fap
 
     if not os.path.isfile(meshes):
         raise FapstreamError(f"{meshes}: no such mesh file")
