@@ -252,3 +252,28 @@ def test_format_frame_sets_high_level_flags_from_records():
     mask_line, values = format_frame(fr).splitlines()
     assert mask_line.split()[0] == "1" and mask_line.split()[1] == "0"
     assert values.split() == ["4", "1", "2", "30", "0", "10"]
+
+
+def test_a_leading_utf8_bom_is_accepted_with_one_warning_and_rejected_when_strict(tmp_path, corpus_dir):
+    src = sorted(corpus_dir.glob("*.fap"))[0]
+    plain = read_fap(src)
+    p = tmp_path / "bom.fap"
+    p.write_bytes(b"\xef\xbb\xbf" + src.read_bytes())
+    got = read_fap(p)
+    assert len(got.frames) == len(plain.frames) and got.header == plain.header
+    assert all(np.array_equal(a.values, b.values) for a, b in zip(got.frames, plain.frames))
+    boms = [w for w in got.warnings if "byte-order mark" in w]
+    assert len(boms) == 1 and boms[0].startswith(f"{p}:1:")
+    with pytest.raises(FapFormatError, match=r"bom\.fap:1: .*byte-order mark"):
+        read_fap(p, strict=True)
+    # a text stream holding the decoded mark reads the same
+    assert len(parse_fap("\ufeff" + src.read_text(encoding="latin-1")).frames) == len(plain.frames)
+
+
+def test_an_undecodable_byte_later_in_the_file_names_the_file_and_line(tmp_path):
+    p = tmp_path / "bad.fap"
+    lines = BASIC.encode().split(b"\n")
+    lines[2] = b"\xff\xfe" + lines[2]
+    p.write_bytes(b"\n".join(lines))
+    with pytest.raises(FapFormatError, match=r"bad\.fap:3: "):
+        read_fap(p)

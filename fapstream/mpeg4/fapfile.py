@@ -5,7 +5,7 @@ FAP 1..68) and a value line (the frame number, then one value per FAP whose flag
 for FAP 1 viseme, six for FAP 2 expression, one number for every other FAP, in FAPU).
 
 The reader accepts every variant real files use (comments anywhere, versions 2.0-2.2, names with
-spaces, CRLF, TABs, 69-flag masks, the one-field FAP 1 of some writers, float values, frame numbers
+spaces, CRLF, TABs, a leading UTF-8 byte-order mark, 69-flag masks, the one-field FAP 1 of some writers, float values, frame numbers
 from 0 or 1, gaps, masks changing per frame) and streams: frames are parsed one at a time. Anything
 non-standard it accepts is reported once in ``FapReader.warnings`` (not logged: callers show them); ``strict=True`` rejects it
 instead. Every problem raises :class:`~fapstream.errors.FapFormatError` naming file and line.
@@ -28,6 +28,8 @@ KNOWN_VERSIONS = ("2.0", "2.1", "2.2")
 VISEME_RANGE = (0, 14)
 EXPRESSION_RANGE = (0, 6)
 BLEND_RANGE = (0, 63)
+# a UTF-8 byte-order mark as the latin-1 reader sees it, and as a text stream holds it
+_BOMS = ("\u00ef\u00bb\u00bf", "\ufeff")
 _UNIDIRECTIONAL = np.array([f.unit is not None and not f.bidirectional for f in FAPS])
 
 
@@ -160,6 +162,10 @@ class FapReader:
         """Tokens of the next line that is neither blank nor a comment, or None at end of file."""
         for raw in self._lines:
             self._lineno += 1
+            if self._lineno == 1 and raw.startswith(_BOMS):
+                # Windows editors start UTF-8 files with a byte-order mark; it is not part of the header
+                raw = raw[len(next(b for b in _BOMS if raw.startswith(b))):]
+                self._lenient("bom", "UTF-8 byte-order mark at the start of the file (ignored)")
             tokens = raw.split()
             if not tokens or tokens[0].startswith("#"):
                 continue
