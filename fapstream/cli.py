@@ -13,6 +13,7 @@ from typing import Callable, Sequence
 
 from . import __version__
 from .errors import ConfigError, FapstreamError
+from .render.gl import CHOICES as GL_CHOICES
 
 log = logging.getLogger("fapstream")
 
@@ -82,8 +83,13 @@ def _info_run(args) -> int:
 
 
 # -- bank ------------------------------------------------------------------------------------------
-BANK_HELP = ("a bank file (.npz) or a rig word: default (built-in head, default recipes), default@rig "
-             "(one entry per action unit), ict:PATH[@rig], dir:PATH[@RECIPES.yaml]")
+def _bank_help() -> str:
+    from .pipeline.options import OPTIONS
+
+    return OPTIONS["bank"].help.removesuffix(" [default]")
+
+
+BANK_HELP = _bank_help()
 
 
 def _bank_parser(sub) -> argparse.ArgumentParser:
@@ -113,7 +119,7 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
     v.add_argument("--cell", default="256x320", help="size of one cell, WxH (multiples of 16; default 256x320)")
     v.add_argument("--columns", type=int, default=8, help="cells per row (default 8)")
     v.add_argument("--yaw", type=float, default=0.0, help="camera yaw in degrees (35 for a 3/4 view)")
-    v.add_argument("--gl", default="auto", choices=("auto", "egl", "osmesa"), help="OpenGL platform")
+    v.add_argument("--gl", default="auto", choices=GL_CHOICES, help="OpenGL platform")
     _add_verbosity(v)
     v.set_defaults(run=_bank_preview)
     return p
@@ -121,11 +127,10 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
 
 def _bank_build(args) -> int:
     from .bank.bank import build_bank
-    from .bank.recipes import RIG
-    from .bank.sources import load_rig
+    from .bank.sources import default_recipes, load_rig
 
     rig = load_rig(args.rig)
-    recipes = args.recipes or (RIG if args.rig.startswith("dir:") else "default")
+    recipes = args.recipes or default_recipes(args.rig)
     bank = build_bank(rig, recipes)
     bank.save(args.output)
     _say(args, f"wrote {args.output}: {bank.K} entries, {bank.V} vertices, {bank.P} feature points")
@@ -150,8 +155,7 @@ def _bank_info(args) -> int:
 
 def _bank_preview(args) -> int:
     from .bank.preview import contact_sheet
-
-    from .pipeline.config import parse_size
+    from .pipeline.options import parse_size
 
     w, h = _flag(parse_size, args.cell, "--cell")
     bank = _load_bank(args.bank)
@@ -178,106 +182,30 @@ def play_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", help="video or image to write (.mp4, .gif, .png, or a %%04d.png pattern)")
     p.add_argument("--config", metavar="FILE.yaml", help="play options from YAML (keys mirror these flags; "
                    "flags override the file)")
-    g = p.add_argument_group("face and solver")
-    g.add_argument("--bank", help=f"{BANK_HELP} [default]")
-    g.add_argument("--solver", help="ga (recommended GA), ga-paper (the paper's GA exactly), nnls (bounded least "
-                   "squares), rbf (bank-free baseline) [ga]")
-    g.add_argument("--solver-option", action="append", metavar="KEY=VALUE", dest="solver_option",
-                   help="a solver option, e.g. generations=150 or regions=on (repeatable)")
-    g.add_argument("--seed", type=int, help="random seed; fixes every random choice [0]")
-    g.add_argument("--masked", choices=("zero", "hold", "free"), help="what a FAP masked off in a frame means [zero]")
-    g = p.add_argument_group("timing")
-    g.add_argument("--fps", type=float, help="output frame rate; the stream is resampled by interpolating FAP "
-                   "values [the stream's]")
-    g.add_argument("--frames", metavar="START:END", help="render only these output frames (END exclusive)")
-    g.add_argument("--audio", metavar="FILE", help="audio to mux into the video (padded or trimmed to its length)")
-    g = p.add_argument_group("picture")
-    g.add_argument("--size", metavar="WxH", help="picture size, multiples of 16 [640x480]")
-    g.add_argument("--camera", metavar="yaw=D,pitch=D,distance=X,fov=D",
-                   help="camera angles in degrees (yaw>0 shows the face's left), distance in model units, field of view")
-    g.add_argument("--background", metavar="#RRGGBB", help="background colour")
-    g.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), help="antialiasing samples (quality vs speed) [0]")
-    g.add_argument("--gl", choices=("auto", "egl", "osmesa"), help="OpenGL platform [auto]")
-    g.add_argument("--crf", type=int, help="x264 quality, 0 (lossless) .. 51 [18]")
-    g.add_argument("--preset", help="x264 preset, ultrafast .. veryslow [veryfast]")
-    g = p.add_argument_group("output")
-    g.add_argument("--workers", type=int, help="render processes (0 = auto: what is fastest here)")
-    g.add_argument("--export-meshes", metavar="OUT.npz|OUT_%04d.obj", help="also write every frame's mesh")
-    g.add_argument("--no-video", action="store_true", help="write no video (with --export-meshes)")
-    g.add_argument("--strict", action="store_true", help="reject non-standard .fap syntax instead of warning")
-    g.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
+    from .pipeline.options import add_flags
+
+    add_flags(p, "play")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar even on a terminal")
     p.add_argument("--version", action="version", version=f"fapstream {__version__}")
     _add_verbosity(p)
     return p
 
 
-def _parse_kv(items: list[str] | None, flag: str) -> dict:
-    out = {}
-    for item in items or []:
-        for part in item.split(","):
-            k, sep, v = part.partition("=")
-            if not sep or not k.strip():
-                raise ConfigError(f"{flag}: expected KEY=VALUE, got {part!r}")
-            out[k.strip()] = _scalar(v.strip())
-    return out
-
-
-def _scalar(text: str):
-    import yaml
-
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
-def play_options(args):
-    """PlayOptions from parsed flags over an optional --config file."""
+def play_options(args, command: str = "play"):
+    """PlayOptions from parsed flags over an optional --config file (flags win; --camera and --solver-option merge)."""
     from dataclasses import replace
 
-    from .pipeline.config import SCHEMA, load_config, parse_background, parse_camera, parse_frames, parse_size
-    from .pipeline.play import PlayOptions
+    from .pipeline.config import load_config
+    from .pipeline.options import PlayOptions, from_flags
 
     opts = load_config(args.config) if args.config else PlayOptions()
-    ch = {}
-    for name in ("bank", "solver", "seed", "masked", "fps", "audio", "msaa", "gl", "crf", "preset", "workers",
-                 "export_meshes"):
-        v = getattr(args, name)
-        if v is not None:
-            ch[name] = v
-    if ch.get("workers") == 0:
-        ch["workers"] = None
-    if args.size:
-        ch["size"] = _flag(parse_size, args.size, "--size")
-    if args.frames:
-        ch["frames"] = _flag(parse_frames, args.frames, "--frames")
-    if args.camera:
-        ch["camera"] = {**opts.camera, **_flag(parse_camera, _parse_kv([args.camera], "--camera"), "--camera")}
-    if args.background:
-        ch["background"] = _flag(parse_background, args.background, "--background")
-    if args.solver_option:
-        ch["solver_options"] = {**opts.solver_options, **_parse_kv(args.solver_option, "--solver-option")}
-    if args.no_video:
-        ch["video"] = False
-    if args.strict:
-        ch["strict"] = True
-    if "preset" in ch:
-        SCHEMA["preset"][0](ch["preset"], _FlagWhere("--preset"))
-    if "crf" in ch:
-        SCHEMA["crf"][0](ch["crf"], _FlagWhere("--crf"))
-    return replace(opts, **ch)
-
-
-class _FlagWhere:
-    def __init__(self, flag):
-        self.flag = flag
-
-    def error(self, message):
-        return ConfigError(f"{self.flag}: {message}")
+    return replace(opts, **from_flags(args, opts, command))
 
 
 def _flag(parse, value, flag):
-    return parse(value, _FlagWhere(flag))
+    from .pipeline.options import FlagWhere
+
+    return parse(value, FlagWhere(flag))
 
 
 def _play_run(args) -> int:
@@ -394,8 +322,9 @@ def _batch_parser(sub) -> argparse.ArgumentParser:
                    "instead of checking them")
     p.add_argument("--summary", metavar="PATH", help="where to write the JSON summary [the outputs' common folder "
                    "/ BATCH.summary.json]")
-    p.add_argument("--gl", choices=("auto", "egl", "osmesa"), help="OpenGL platform for every job")
-    p.add_argument("--workers", type=int, help="render processes per job for every job (0 = auto)")
+    from .pipeline.options import add_flags
+
+    add_flags(p, "batch")
     _add_verbosity(p)
     return p
 
@@ -406,14 +335,10 @@ def _batch_run(args) -> int:
     from .pipeline.batch import default_summary_path, run_batch, show_paths, write_summary
     from .pipeline.config import load_batch
 
+    from .pipeline.options import from_flags
+
     batch = load_batch(args.file)
-    overrides = {}
-    if args.gl is not None:
-        overrides["gl"] = args.gl
-    if args.workers is not None:
-        if args.workers < 0:
-            raise ConfigError(f"--workers: expected a whole number >= 0 (0 = auto), got {args.workers}")
-        overrides["workers"] = args.workers or None
+    overrides = from_flags(args, batch.defaults, "batch")
     total = len(batch.jobs)
     seen = [0]
 
@@ -475,24 +400,9 @@ def _check_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--failures", metavar="DIR", help="where failure images go [DIR/_failures]")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--config", metavar="FILE.yaml", help="play options from YAML (flags override the file)")
-    g = p.add_argument_group("play options (as for fapplay FILE -o OUT)")
-    g.add_argument("--bank", help=f"{BANK_HELP} [default]")
-    g.add_argument("--solver", help="ga, ga-paper, nnls, rbf [ga]")
-    g.add_argument("--solver-option", action="append", metavar="KEY=VALUE", dest="solver_option",
-                   help="a solver option (repeatable)")
-    g.add_argument("--seed", type=int, help="random seed [0]")
-    g.add_argument("--masked", choices=("zero", "hold", "free"), help="what a masked-off FAP means [zero]")
-    g.add_argument("--fps", type=float, help="output frame rate [the stream's]")
-    g.add_argument("--range", dest="frames", metavar="START:END", help="the output range the clip is played with "
-                   "(fapplay's --frames): the solve starts at START [all]")
-    g.add_argument("--size", metavar="WxH", help="picture size, multiples of 16 [640x480]")
-    g.add_argument("--camera", metavar="yaw=D,pitch=D,distance=X,fov=D", help="camera")
-    g.add_argument("--background", metavar="#RRGGBB", help="background colour")
-    g.add_argument("--msaa", type=int, choices=(0, 2, 4, 8), help="antialiasing samples [0; keep 0 for goldens]")
-    g.add_argument("--gl", choices=("auto", "egl", "osmesa"), help="OpenGL platform [auto]")
-    g.add_argument("--strict", action="store_true", help="reject non-standard .fap syntax")
-    # play_options() reads these; they do not change the pixels
-    p.set_defaults(audio=None, crf=None, preset=None, workers=None, export_meshes=None, no_video=False)
+    from .pipeline.options import add_flags
+
+    add_flags(p, "check")
     _add_verbosity(p)
     return p
 
@@ -501,7 +411,7 @@ def _check_run(args) -> int:
     from .pipeline.goldens import check_frames, parse_frame_list
     from .pipeline.config import parse_tolerance
 
-    opts = play_options(args)
+    opts = play_options(args, "check")
     frames = None
     if args.check_frames is not None:
         try:

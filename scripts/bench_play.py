@@ -61,41 +61,44 @@ def _peak_mb() -> float:
     return max(own, kids) / 1024.0
 
 
-def run_fapplay(fap: str, size: str, workers: str) -> dict:
-    """play() wall clock."""
+def run_fapplay(fap: str, size: str, workers: str, bank: str = "default") -> dict:
+    """play() wall clock: everything from the options to the finished file (bank load, solve, render start-up,
+    render, encode, join)."""
     from fapstream.pipeline.play import PlayOptions, play
 
     w, h = (int(x) for x in size.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        res = play(fap, os.path.join(tmp, "clip.mp4"), PlayOptions(size=(w, h), workers=None if workers == "auto" else int(workers)))
+        res = play(fap, os.path.join(tmp, "clip.mp4"), PlayOptions(bank=bank, size=(w, h),
+                                                                   workers=None if workers == "auto" else int(workers)))
         dt = time.perf_counter() - t0
     return {"frames": res.frames, "seconds": dt, "fps": res.frames / dt, "workers": res.manifest["workers"],
             "solve_s": res.seconds["solve"], "render_s": res.seconds.get("render", 0.0), "peak_mb": _peak_mb()}
 
 
-def _solved(fap: str, tmp: str):
+def _solved(fap: str, tmp: str, spec: str = "default"):
     from fapstream.bank.sources import load_bank
     from fapstream.mpeg4 import open_fap
+    from fapstream.pipeline.frames import SolvedFrames, solve_stream
     from fapstream.solve.base import make_solver
-    from fapstream.pipeline.frames import StreamFrames, solve_stream
 
-    bank = load_bank("default")
+    bank = load_bank(spec)
     bank_path = os.path.join(tmp, "bank.npz")
     bank.save(bank_path)
     with open_fap(fap) as r:
         frames = list(r)
     solved = solve_stream(bank, bank_path, make_solver("ga", bank), frames, len(frames), os.path.join(tmp, "rec.bin"))
-    return bank, StreamFrames(solved)
+    return bank, SolvedFrames(solved)
 
 
 def _ceiling_worker(args):
     source, start, stop, w, h = args
+    from fapstream.pipeline.prepare import framing_vertices
     from fapstream.render import Renderer, RenderSettings
 
     bank = source.bank
     with Renderer(bank.faces, bank.neutral, bank.face_part, bank.part_names, RenderSettings(width=w, height=h),
-                  bank.skin_vertices) as r:
+                  framing_vertices(bank)) as r:
         r.render(source.positions(start))  # warm-up: shader compile, first upload
         t0 = time.perf_counter()
         for i in range(start, stop):
@@ -103,13 +106,13 @@ def _ceiling_worker(args):
         return time.perf_counter() - t0
 
 
-def run_ceiling(fap: str, size: str, workers: int) -> dict:
-    """Render-only throughput with ``workers`` processes (frames discarded)."""
+def run_ceiling(fap: str, size: str, workers: int, bank: str = "default") -> dict:
+    """Render-only throughput with ``workers`` processes (frames discarded, start-up excluded)."""
     import multiprocessing as mp
 
     w, h = (int(x) for x in size.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
-        bank, source = _solved(fap, tmp)
+        bank, source = _solved(fap, tmp, bank)
         n = len(source)
         bounds = [round(i * n / workers) for i in range(workers + 1)]
         jobs = [(source, bounds[i], bounds[i + 1], w, h) for i in range(workers)]
@@ -165,6 +168,10 @@ def main() -> None:
     ap.add_argument("--naive-frames", type=int, default=250, help="frames the (slow) naive pipeline renders [250]")
     ap.add_argument("--long", type=int, default=45000, help="frames of the long stream for the memory run [45000]")
     ap.add_argument("--long-size", default="64x48", help="picture size of the memory runs [64x48]")
+    ap.add_argument("--short", type=int, default=100, help="frames of the short clips (start-up matters) [100]")
+    ap.add_argument("--ict", default=str(ROOT.parent / "shared" / "facebanks" / "ict-facekit"),
+                    help="ICT-FaceKit folder for the short-clip run on a second face (skipped if absent)")
+    ap.add_argument("--only-short", action="store_true", help="only the short-clip and first-run comparisons")
     ap.add_argument("--quick", action="store_true", help="short clips (a smoke run; figures are not meaningful)")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -176,20 +183,50 @@ def main() -> None:
         return
     if args.quick:
         args.frames, args.naive_frames, args.long = 200, 60, 2000
+    banks = [("built-in head", "default")]
+    if os.path.isdir(args.ict):
+        banks.append(("ICT-FaceKit", f"ict:{args.ict}"))
     with tempfile.TemporaryDirectory() as tmp:
+        short = os.path.join(tmp, "short.fap")
+        make_clip(short, args.short)
+        rows = []
+        for label, spec in banks:
+            child(["fapplay", short, args.size, "auto", spec])  # warms the bank and kernel caches
+            f = child(["fapplay", short, args.size, "auto", spec])
+            c = child(["ceiling", short, args.size, "1", spec])
+            rows.append((label, f, c))
+        first = None
+        try:
+            sys.path.insert(0, str(ROOT / "scripts"))
+            from bench_firstrun import measure
+
+            first = measure(short, size=args.size)
+        except ImportError:
+            pass
+        print(f"short clips: {args.short} frames at {args.size}, solver ga; fapplay end to end (play(): bank load, "
+              f"solve, renderer start-up, render, encode) against a bare render-only loop (1 process, same renderer, "
+              f"frames discarded, start-up excluded)")
+        print(f"{'face':<16} {'fapplay frames/s':>17} {'workers':>8} {'render-only frames/s':>21} {'ratio':>6}")
+        for label, f, c in rows:
+            print(f"{label:<16} {f['fps']:>17.1f} {f['workers']:>8} {c['fps']:>21.1f} {f['fps'] / c['fps']:>6.2f}")
+        if first:
+            print(f"first play with an empty kernel cache {first['first_s']:.2f} s, warm play {first['warm_s']:.2f} s: "
+                  f"ratio {first['ratio']:.2f}")
+        if args.only_short:
+            return
         clip = os.path.join(tmp, "clip.fap")
         make_clip(clip, args.frames)
         fap = child(["fapplay", clip, args.size, "auto"])
         ceil = child(["ceiling", clip, args.size, str(fap["workers"])])
         ceil1 = child(["ceiling", clip, args.size, "1"]) if fap["workers"] != 1 else ceil
         naive = child(["naive", clip, args.size, str(args.naive_frames)])
-        short = os.path.join(tmp, "short.fap")
-        make_clip(short, max(250, args.long // 100))
+        mem_short = os.path.join(tmp, "mem_short.fap")
+        make_clip(mem_short, max(250, args.long // 100))
         long_ = os.path.join(tmp, "long.fap")
         make_clip(long_, args.long)
-        mem_short = child(["fapplay", short, args.long_size, "auto"])
+        mem_s = child(["fapplay", mem_short, args.long_size, "auto"])
         mem_long = child(["fapplay", long_, args.long_size, "auto"])
-    print(f"clip: {args.frames} frames at {args.size}, built-in head (bank 'default'), solver ga; 2-core machine")
+    print(f"long clip: {args.frames} frames at {args.size}, built-in head (bank 'default'), solver ga; 2-core machine")
     print(f"{'pipeline':<34} {'frames/s':>9} {'frames':>7} {'seconds':>8}")
     print(f"{'fapplay (everything, ' + str(fap['workers']) + ' workers)':<34} {fap['fps']:>9.1f} {fap['frames']:>7} {fap['seconds']:>8.1f}")
     print(f"{'ceiling: render only, ' + str(ceil['workers']) + ' workers':<34} {ceil['fps']:>9.1f} {ceil['frames']:>7} {ceil['seconds']:>8.1f}")
@@ -198,7 +235,7 @@ def main() -> None:
     print(f"{'naive serial (pyrender defaults)':<34} {naive['fps']:>9.1f} {naive['frames']:>7} {naive['seconds']:>8.1f}")
     print(f"fapplay / ceiling = {fap['fps'] / ceil['fps']:.2f}   fapplay / naive = {fap['fps'] / naive['fps']:.2f}   "
           f"(solve {fap['solve_s']:.2f} s = {1000 * fap['solve_s'] / fap['frames']:.2f} ms/frame)")
-    print(f"peak RSS (largest process), {args.long_size}: {mem_short['frames']} frames {mem_short['peak_mb']:.0f} MB, "
+    print(f"peak RSS (largest process), {args.long_size}: {mem_s['frames']} frames {mem_s['peak_mb']:.0f} MB, "
           f"{mem_long['frames']} frames {mem_long['peak_mb']:.0f} MB "
           f"({mem_long['seconds']:.0f} s, {mem_long['fps']:.0f} frames/s)")
 

@@ -17,7 +17,8 @@ from fapstream.pipeline.batch import (JobResult, JobSpec, default_summary_path, 
 from fapstream.cli import main
 from fapstream.pipeline.config import load_batch, load_config
 from fapstream.errors import ConfigError
-from fapstream.pipeline.play import PlayOptions, versions
+from fapstream.pipeline.play import PlayOptions
+from fapstream.pipeline.provenance import versions
 from fapstream.render import read_video_frames
 from fapstream.testing import load_png
 

@@ -6,83 +6,184 @@ meshes with one topology and an FP map).
 Banks: a bank file ``PATH.npz``, or a rig word optionally followed by ``@RECIPES``: ``default``
 (the built-in head with the default key-expression recipes), ``default@rig`` (one entry per action
 unit), ``ict:PATH`` / ``ict:PATH@rig``, ``dir:PATH`` (its meshes as entries) or ``dir:PATH@FILE.yaml``.
-Built banks are cached on disk, keyed by their inputs.
+:class:`BankSpec` parses such a value once; built banks are cached on disk, keyed by their inputs.
 """
 
 from __future__ import annotations
 
-import logging
 import os
+from dataclasses import dataclass
 from functools import lru_cache
+from typing import Callable
 
-from ..util.cache import cache_dir, digest
-from ..errors import BankError, ConfigError, FapstreamError
+from ..util.cache import cached, digest
+from ..errors import BankError, ConfigError
 from .bank import FORMAT_VERSION, Bank, build_bank
-from .recipes import RIG, load_recipes
+from .recipes import BUILTIN, RIG, load_recipes
 from ..face.rig import Rig
 
-log = logging.getLogger(__name__)
+BANK_CACHE_KIND = "bank"  # cache files are bank-KEY.npz (see fapstream.util.cache.cached)
+BANK_FILE_SUFFIX = ".npz"
+_RIG_EXPECTED = "expected default, ict:PATH or dir:PATH"
+_BANK_EXPECTED = ("expected a .npz bank file, default, default@rig, ict:PATH[@rig] "
+                  "or dir:PATH[@RECIPES.yaml]")
+
+
+def _default_rig(path: str = "") -> Rig:
+    """The built-in head (``path`` is unused: the word ``default`` has none)."""
+    from ..head.build import default_rig
+
+    return default_rig()
+
+
+def _ict_rig(path: str) -> Rig:
+    """ICT-FaceKit files at ``path``."""
+    from ..importers.ict import load_ict_rig
+
+    return load_ict_rig(path)
+
+
+def _dir_rig(path: str) -> Rig:
+    """A folder of meshes with an FP map at ``path``."""
+    from ..importers.meshdir import load_mesh_dir
+
+    return load_mesh_dir(path)
+
+
+# the kind of a rig word (the text before ':', or "default") -> its loader, given the text after ':'
+RIG_SOURCES: dict[str, Callable[[str], Rig]] = {"default": _default_rig, "ict": _ict_rig, "dir": _dir_rig}
+
+
+def _split_rig(word: str) -> tuple[str, str] | None:
+    """``(kind, path)`` of a rig word (``("default", "")``, ``("ict", PATH)``, ...), or None if it is not one."""
+    if word == "default":
+        return "default", ""
+    kind, sep, path = word.partition(":")
+    if sep and path and kind in RIG_SOURCES and kind != "default":
+        return kind, path
+    return None
 
 
 def load_rig(spec: str) -> Rig:
     """A rig by its word: ``default``, ``ict:PATH`` or ``dir:PATH``."""
-    kind, _, path = spec.partition(":")
-    if spec == "default":
-        from ..head.build import default_rig
-
-        return default_rig()
-    if kind == "ict" and path:
-        from ..importers.ict import load_ict_rig
-
-        return load_ict_rig(path)
-    if kind == "dir" and path:
-        from ..importers.meshdir import load_mesh_dir
-
-        return load_mesh_dir(path)
-    raise ConfigError(f"rig {spec!r}: expected default, ict:PATH or dir:PATH")
+    split = _split_rig(spec) if isinstance(spec, str) else None
+    if split is None:
+        raise ConfigError(f"rig {spec!r}: {_RIG_EXPECTED}")
+    kind, path = split
+    return RIG_SOURCES[kind](path)
 
 
-def _split_bank_spec(spec: str) -> tuple[str, str]:
-    rig, sep, recipes = spec.rpartition("@")
-    if not sep:
-        rig, recipes = spec, ""
-    if not recipes:
-        recipes = RIG if rig.startswith("dir:") else "default"
-    return rig, recipes
+def default_recipes(rig: str) -> str:
+    """The recipes a rig word gets when none are named: the rig's own shapes for ``dir:``, else ``default``."""
+    return RIG if rig.startswith("dir:") else "default"
 
 
-def load_bank(spec: str | os.PathLike) -> Bank:
+def _is_recipes_file(recipes: str | None) -> bool:
+    """Whether a recipes value is a YAML path rather than a word (``rig`` or a built-in set)."""
+    return recipes is not None and recipes != RIG and recipes not in BUILTIN
+
+
+def _resolve(path: str, base: str) -> str:
+    """``path`` with ~ expanded, made absolute relative to the folder ``base``."""
+    path = os.path.expanduser(path)
+    if os.path.isabs(path):
+        return path
+    return os.path.normpath(os.path.join(os.path.abspath(os.path.expanduser(base)), path))
+
+
+@dataclass(frozen=True)
+class BankSpec:
+    """A parsed --bank value: a bank file, or a rig word with recipes."""
+
+    kind: str  # "file" or "rig"
+    path: str | None = None  # the bank file (kind "file")
+    rig: str | None = None  # "default", "ict:PATH" or "dir:PATH" (kind "rig")
+    recipes: str | None = None  # "default", "rig" or a recipes YAML path (kind "rig"; None -> the rig's default)
+
+    def __post_init__(self):
+        """Check the fields and fill in the rig's default recipes."""
+        if self.kind == "file":
+            if not isinstance(self.path, str) or not self.path.endswith(BANK_FILE_SUFFIX) or self.rig or self.recipes:
+                raise ConfigError(f"bank file {self.path!r}: expected a path ending in {BANK_FILE_SUFFIX} "
+                                  "and no rig or recipes")
+        elif self.kind == "rig":
+            if self.path is not None or not isinstance(self.rig, str) or _split_rig(self.rig) is None:
+                raise ConfigError(f"bank rig {self.rig!r}: {_RIG_EXPECTED}")
+            if not self.recipes:
+                object.__setattr__(self, "recipes", default_recipes(self.rig))  # frozen: set once, here
+            elif not isinstance(self.recipes, str):
+                raise ConfigError(f"bank recipes {self.recipes!r}: expected default, rig or a recipes YAML path")
+        else:
+            raise ConfigError(f"bank spec kind {self.kind!r}: expected 'file' or 'rig'")
+
+    @classmethod
+    def parse(cls, text: str | os.PathLike | "BankSpec") -> "BankSpec":
+        """Parse a --bank value (see the module docstring); ConfigError names the value and what is expected."""
+        if isinstance(text, BankSpec):
+            return text
+        if isinstance(text, os.PathLike):
+            text = os.fspath(text)
+        if not isinstance(text, str):
+            raise ConfigError(f"bank {text!r}: {_BANK_EXPECTED}")
+        if text.endswith(BANK_FILE_SUFFIX):
+            return cls("file", path=text)
+        if text.startswith("default@"):  # the word holds no '@', so a recipes path may
+            rig, recipes = "default", text[len("default@"):]
+        else:  # the last '@' splits, so a rig path may hold '@' when the recipes are written out
+            rig, sep, recipes = text.rpartition("@")
+            if not sep:
+                rig, recipes = text, ""
+        if _split_rig(rig) is None:
+            raise ConfigError(f"bank {text!r}: {_BANK_EXPECTED}")
+        return cls("rig", rig=rig, recipes=recipes or None)
+
+    def resolved(self, base: str) -> "BankSpec":
+        """Paths (bank file, ict:/dir: rig, recipes YAML) made absolute relative to the folder ``base``, ~ expanded."""
+        if self.kind == "file":
+            return BankSpec("file", path=_resolve(self.path, base))
+        kind, path = _split_rig(self.rig)
+        rig = self.rig if kind == "default" else f"{kind}:{_resolve(path, base)}"
+        recipes = _resolve(self.recipes, base) if _is_recipes_file(self.recipes) else self.recipes
+        return BankSpec("rig", rig=rig, recipes=recipes)
+
+    def files(self) -> list[str]:
+        """The files whose content decides the bank (for --resume): the bank file, or the recipes YAML if any."""
+        if self.kind == "file":
+            return [self.path]
+        return [self.recipes] if _is_recipes_file(self.recipes) else []
+
+    def load(self) -> Bank:
+        """The bank (built banks are cached): :func:`load_bank` of this spec."""
+        return load_bank(self)
+
+    def __str__(self) -> str:
+        """The canonical text: ``parse(str(spec)) == spec``; default recipes are left out where that is safe."""
+        if self.kind == "file":
+            return self.path
+        if self.recipes == default_recipes(self.rig) and "@" not in self.rig:
+            return self.rig
+        return f"{self.rig}@{self.recipes}"
+
+
+def load_bank(spec: str | os.PathLike | BankSpec) -> Bank:
     """A bank by file path or rig word (see the module docstring); built banks are cached."""
-    spec = os.fspath(spec)
-    if spec.endswith(".npz"):
-        if not os.path.isfile(spec):
-            raise BankError(f"{spec}: no such bank file")
-        return Bank.load(spec)
-    rig_spec, recipes = _split_bank_spec(spec)
-    if not (rig_spec == "default" or rig_spec.partition(":")[0] in ("ict", "dir")):
-        raise ConfigError(f"bank {spec!r}: expected a .npz bank file, default, default@rig, ict:PATH[@rig] "
-                          "or dir:PATH[@RECIPES.yaml]")
-    return _built_bank(rig_spec, recipes)
+    spec = BankSpec.parse(spec)
+    if spec.kind == "file":
+        if not os.path.isfile(spec.path):
+            raise BankError(f"{spec.path}: no such bank file")
+        return Bank.load(spec.path)
+    return _built_bank(spec.rig, spec.recipes)
 
 
 @lru_cache(maxsize=4)
 def _built_bank(rig_spec: str, recipes: str) -> Bank:
+    """The bank of a rig word and recipes, from the disk cache (keyed by their content) or built."""
     rec = None if recipes == RIG else load_recipes(recipes)
     rig = load_rig(rig_spec)
     recipe_key = RIG if rec is None else open(rec.source, "rb").read()
     key = digest(FORMAT_VERSION, rig_fingerprint(rig), recipe_key, _code_version())
-    path = cache_dir() / f"bank-{key}.npz"
-    if path.is_file():
-        try:
-            return Bank.load(path)
-        except BankError as e:
-            log.info("rebuilding cached bank %s (%s)", path, e)
-    bank = build_bank(rig, RIG if rec is None else rec)
-    try:
-        bank.save(path)
-    except (OSError, FapstreamError) as e:  # a read-only cache is not fatal
-        log.info("could not cache bank at %s: %s", path, e)
-    return bank
+    return cached(BANK_CACHE_KIND, key, lambda: build_bank(rig, RIG if rec is None else rec),
+                  lambda bank, tmp: bank.save(tmp), Bank.load)
 
 
 def rig_fingerprint(rig: Rig) -> str:

@@ -1,6 +1,6 @@
 # ICT-FaceKit expression shapes -> fapstream action units (FACS ids of fapstream/face/aus.py).
 #
-# Read by fapstream.face.ict. `shapes` lists every expression OBJ of ICT Face Model Light
+# Read by fapstream.importers.ict. `shapes` lists every expression OBJ of ICT Face Model Light
 # (FaceXModel/, 53 ARKit-style shapes + PupilDilate_L/R + cheekRaiser_L/R). A shape with `au` becomes
 # the rig target of that name (the shape itself, weight 1); a shape with `au: null` is kept under its
 # own ICT name, so a "rig bank" can still use every shape. `kind` says what a shape moves: face (skin,

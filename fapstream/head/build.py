@@ -13,7 +13,6 @@ muscle model of :mod:`muscles`; all 84 FDP feature points are mapped (:mod:`fpma
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import hashlib
 import json
@@ -22,8 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..util.atomic import atomic_path
-from ..util.cache import cache_dir
+from ..util.cache import cache_file, cached
 from ..mpeg4.fapu import fapu_from_points
 from . import fpmap, geometry, muscles, sdf
 from .geometry import PART_LIST, build_head_geometry
@@ -31,6 +29,7 @@ from ..face.rig import PART_NAMES, Rig
 
 GENERATOR_VERSION = "1.0"
 RIG_NAME = "fapstream-head"
+CACHE_KIND = "head"  # cache files are head-KEY.npz (see fapstream.util.cache.cached)
 _SOURCES = (sdf, geometry, muscles, fpmap)
 
 _lock = threading.Lock()
@@ -50,7 +49,7 @@ def generator_key() -> str:
 
 def cache_path() -> Path:
     """The cache file of the current generator (in :func:`fapstream.util.cache.cache_dir`)."""
-    return cache_dir() / f"head-{generator_key()}.npz"
+    return cache_file(CACHE_KIND, generator_key())
 
 
 def _skin_vertices(geo, V: np.ndarray) -> np.ndarray:
@@ -61,7 +60,7 @@ def _skin_vertices(geo, V: np.ndarray) -> np.ndarray:
     x, y, z = V[:, 0], V[:, 1], V[:, 2]
     front = (z > 4.0) & (y > -11.2) & (y < 8.0) & (np.abs(x) < 6.8)
     ok &= front
-    t = muscles._mouth_fields(geo, V)[0]
+    t = muscles.mouth_fields(geo, V)[0]
     ok &= ~(~np.isnan(t) & (t > 1.25))  # not the inner lips and the mouth bag
     for s in ("L", "R"):
         e = geo.eye[s]
@@ -118,7 +117,8 @@ def build_head_rig() -> Rig:
 # Cache
 # ----------------------------------------------------------------------------------------------
 
-def _save(rig: Rig, path: Path) -> None:
+def _save(rig: Rig, path: str) -> None:
+    """Write the rig's arrays as one .npz at ``path`` (the cache helper makes it atomic)."""
     names = sorted(rig.targets)
     arrays = {
         "neutral": rig.neutral, "faces": rig.faces, "face_part": rig.face_part,
@@ -129,17 +129,12 @@ def _save(rig: Rig, path: Path) -> None:
         "skin_vertices": rig.skin_vertices,
         "name": np.array(rig.name), "units": np.array(rig.units), "meta": np.array(json.dumps(rig.meta)),
     }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-    for old in path.parent.glob("head-*.npz"):  # caches of older generators are dead weight
-        if old != path:
-            with contextlib.suppress(OSError):
-                old.unlink()
+    with open(path, "wb") as f:
+        np.savez(f, **arrays)
 
 
 def _load(path: Path) -> Rig:
+    """Read a rig written by :func:`_save`; raises if the file is damaged or from another generator."""
     with np.load(path, allow_pickle=False) as z:
         names = [str(n) for n in z["target_names"]]
         T = z["targets"]
@@ -176,22 +171,11 @@ def default_rig(use_disk: bool = True) -> Rig:
     """
     key = generator_key()
     with _lock:
-        if key in _memory:
-            return _memory[key]
-        rig = None
-        path = None
-        if use_disk:
-            with contextlib.suppress(OSError):  # no usable cache folder: build in memory only
-                path = cache_path()
-        if path is not None and path.is_file():
-            try:
-                rig = _load(path)
-            except Exception:  # damaged, truncated or foreign file: rebuild below
-                rig = None
-        if rig is None:
-            rig = build_head_rig()
-            if path is not None:
-                with contextlib.suppress(Exception):  # a read-only or full disk only costs the next build
-                    _save(rig, path)
-        _memory[key] = _freeze(rig)
+        if key not in _memory:
+            if use_disk:
+                # prune: caches of older generators are dead weight
+                rig = cached(CACHE_KIND, key, build_head_rig, _save, _load, prune=True)
+            else:
+                rig = build_head_rig()
+            _memory[key] = _freeze(rig)
         return _memory[key]

@@ -81,7 +81,8 @@ class FaceContext:
     geo: HeadGeometry
 
 
-def _mouth_fields(geo: HeadGeometry, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def mouth_fields(geo: HeadGeometry, V: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-vertex fields around the mouth: (t (V,) position along the lips, side (V,), sin_psi (V,))."""
     r = geo.mouth
     n = len(V)
     t = np.full(n, np.nan)
@@ -137,7 +138,7 @@ def context(geo: HeadGeometry) -> FaceContext:
     """The muscle model's view of a head."""
     V = geo.V
     N = vertex_normals(V, geo.F)
-    t, side, sin_psi = _mouth_fields(geo, V)
+    t, side, sin_psi = mouth_fields(geo, V)
     jaw, lower = _jaw_weight(V, t, sin_psi, geo)
     free = np.ones(len(V))
     for g in ("teeth_upper", "teeth_lower", "tongue", "eyeball_L", "eyeball_R", "ear_L", "ear_R"):

@@ -43,6 +43,7 @@ import numpy as np
 import yaml
 
 from ..errors import BankError
+from ..util.cache import cached, digest
 from ..mpeg4.fdp import FP_IDS
 from ..face.aus import target_names
 from .meshio import MeshData, parse_obj_faces, parse_obj_vertices, read_obj
@@ -56,6 +57,7 @@ ARCHIVE_NAME = "expressions_obj.tar.xz"
 N_VERTICES = 26719
 N_POLYGONS = 26384
 RIG_NAME = "ict-facekit"
+CACHE_KIND = "ict-meshes"  # cache files are ict-meshes-WHERE-KEY.npz (see fapstream.util.cache.cached)
 
 # README_ICT-FaceKit.md, "Face Model Topology": geometry -> (first, last vertex, first, last polygon), inclusive
 GEOMETRIES: dict[str, tuple[int, int, int, int]] = {
@@ -332,8 +334,7 @@ def _parse_sources(src: _Sources) -> IctMeshes:
 
 
 def _cache_key(src: _Sources) -> str:
-    from ..util.cache import digest
-
+    """The cache key of the parsed sources: their paths, sizes and mtimes, the loader and the shape table."""
     parts = [LOADER_VERSION, src.neutral, src.archive or "", sorted(src.loose.items())]
     for f in src.files():
         st = os.stat(f)
@@ -342,74 +343,50 @@ def _cache_key(src: _Sources) -> str:
     return digest(*parts)
 
 
-def _cache_file(src: _Sources, key: str) -> Path | None:
-    from ..util.cache import cache_dir, digest
-
-    try:
-        # the name starts with a digest of where the files are, so a rebuild can drop stale entries
-        return cache_dir() / f"ict-meshes-{digest(src.neutral)[:8]}-{key}.npz"
-    except OSError as e:
-        log.info("no cache for ICT meshes (%s)", e)
-        return None
+def _cache_kind(src: _Sources) -> str:
+    """The cache kind of one set of files: it names where they are, so a rebuild can prune their stale entries."""
+    return f"{CACHE_KIND}-{digest(src.neutral)[:8]}"
 
 
-def _load_cached(path: Path, key: str) -> IctMeshes | None:
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if str(z["key"]) != key:
-                return None
-            names = [str(s) for s in z["shape_names"]]
-            deltas = z["shape_deltas"]
-            V = z["vertices"]
-            if V.shape != (N_VERTICES, 3) or deltas.shape != (len(names), N_VERTICES, 3):
-                return None
-            neutral = MeshData(str(z["neutral_where"]), V.astype(np.float64), z["faces"].astype(np.int32),
-                               z["face_poly"].astype(np.int32), z["face_material"].astype(np.int16),
-                               tuple(str(s) for s in z["materials"]))
-            return IctMeshes(neutral, {n: np.ascontiguousarray(deltas[i]) for i, n in enumerate(names)},
-                             [str(s) for s in z["sources"]], [str(s) for s in z["missing"]],
-                             [str(s) for s in z["ignored"]])
-    except Exception as e:  # any damage (truncated zip, missing key, bad dtype) means: rebuild
-        log.info("ignoring unreadable ICT cache %s (%s)", path, e)
-        return None
+def _load_cached(path: Path, key: str) -> IctMeshes:
+    """Read meshes written by :func:`_save_cached`; raises if the file is damaged or for other sources."""
+    with np.load(path, allow_pickle=False) as z:
+        if str(z["key"]) != key:
+            raise ValueError("the cache file is for other source files")
+        names = [str(s) for s in z["shape_names"]]
+        deltas = z["shape_deltas"]
+        V = z["vertices"]
+        if V.shape != (N_VERTICES, 3) or deltas.shape != (len(names), N_VERTICES, 3):
+            raise ValueError(f"vertices {V.shape} and shapes {deltas.shape}, expected ({N_VERTICES}, 3) "
+                             f"and ({len(names)}, {N_VERTICES}, 3)")
+        neutral = MeshData(str(z["neutral_where"]), V.astype(np.float64), z["faces"].astype(np.int32),
+                           z["face_poly"].astype(np.int32), z["face_material"].astype(np.int16),
+                           tuple(str(s) for s in z["materials"]))
+        return IctMeshes(neutral, {n: np.ascontiguousarray(deltas[i]) for i, n in enumerate(names)},
+                         [str(s) for s in z["sources"]], [str(s) for s in z["missing"]],
+                         [str(s) for s in z["ignored"]])
 
 
-def _save_cached(path: Path, key: str, m: IctMeshes) -> None:
+def _save_cached(path: str, key: str, m: IctMeshes) -> None:
+    """Write the parsed meshes as one .npz at ``path`` (the cache helper makes it atomic)."""
     names = list(m.shapes)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    try:
-        np.savez(tmp, key=np.array(key), vertices=m.neutral.vertices, faces=m.neutral.faces,
+    with open(path, "wb") as fh:
+        np.savez(fh, key=np.array(key), vertices=m.neutral.vertices, faces=m.neutral.faces,
                  face_poly=m.neutral.face_poly, face_material=m.neutral.face_material,
                  materials=np.array(m.neutral.materials), neutral_where=np.array(m.neutral.path),
                  shape_names=np.array(names), shape_deltas=np.stack([m.shapes[n] for n in names]),
                  sources=np.array(m.sources), missing=np.array(m.missing, dtype=str),
                  ignored=np.array(m.ignored, dtype=str))
-        os.replace(tmp, path)
-        prefix = path.name.rsplit("-", 1)[0]
-        for stale in path.parent.glob(f"{prefix}-*.npz"):  # older versions of the same files
-            if stale != path:
-                stale.unlink(missing_ok=True)
-    except OSError as e:  # a read-only or full cache is not fatal
-        log.info("could not write ICT cache %s (%s)", path, e)
-        try:
-            os.remove(tmp)
-        except OSError:
-            pass
 
 
 def load_ict_meshes(path: str | os.PathLike, cache: bool = True) -> IctMeshes:
     """Parse (or fetch from the cache) the ICT neutral mesh and expression shapes found at ``path``."""
     src = _find_sources(path)
-    key = _cache_key(src) if cache else ""
-    cfile = _cache_file(src, key) if cache else None
-    if cfile is not None and cfile.is_file():
-        hit = _load_cached(cfile, key)
-        if hit is not None:
-            return hit
-    meshes = _parse_sources(src)
-    if cfile is not None:
-        _save_cached(cfile, key, meshes)
-    return meshes
+    if not cache:
+        return _parse_sources(src)
+    key = _cache_key(src)
+    return cached(_cache_kind(src), key, lambda: _parse_sources(src), lambda m, tmp: _save_cached(tmp, key, m),
+                  lambda p: _load_cached(p, key), prune=True)
 
 
 # ----------------------------------------------------------------------------------------------------------

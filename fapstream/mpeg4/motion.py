@@ -20,7 +20,7 @@ so ``free`` holds their last value.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -36,6 +36,7 @@ HEAD_FAPS = (48, 49, 50)  # pitch, yaw, roll
 EYE_FAPS = ((23, 25), (24, 26))  # (yaw, pitch) of the left and the right eyeball
 PUPIL_FAPS = (29, 30)
 TONGUE_ROLL_FAP = 47
+THRUST_FAPS = (27, 28)  # left, right eyeball thrust
 
 
 @dataclass
@@ -56,6 +57,7 @@ class FrameTargets:
     viseme: Viseme | None = None
     expression: Expression | None = None
     sent: np.ndarray | None = None  # (P, 3) bool: components whose FAP this very frame transmits
+    thrust: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) left/right eyeball thrust, +z, model units (FAPs 27-28)
 
     @property
     def has_high_level(self) -> bool:
@@ -103,6 +105,9 @@ class FapToMotion:
         self._lin_axis = np.abs(dirs).argmax(axis=1)
         self._lin_scale = np.array([dirs[i, a] * fapu.unit(f.unit) for i, (f, a) in enumerate(zip(lin, self._lin_axis))])
         self._pupil_scale = fapu.unit("IRISD")
+        # the eyeballs move forward as rigid parts, whether or not the face maps their FPs (3.5, 3.6)
+        self._thrust = np.array([n - 1 for n in THRUST_FAPS], dtype=np.intp)
+        self._thrust_scale = np.array([FAPS[n - 1].direction[2] * fapu.unit(FAPS[n - 1].unit) for n in THRUST_FAPS])
         self.reset()
 
     @property
@@ -153,8 +158,9 @@ class FapToMotion:
             viseme = viseme if mask[0] else self._held_viseme
             expression = expression if mask[1] else self._held_expression
             self._held_viseme, self._held_expression = viseme, expression
+        thrust = np.where(constrained[self._thrust], values[self._thrust], 0.0) * self._thrust_scale
         return FrameTargets(frame.number, self.fp_ids, disp, cmask, head, eyes, pupil, tongue_roll,
-                            viseme, expression, sent)
+                            viseme, expression, sent, thrust)
 
 
 def stream_fap_set(frames: Iterable[FapFrame]) -> set[int]:

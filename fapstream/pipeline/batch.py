@@ -41,14 +41,14 @@ from typing import Callable
 from ..util.atomic import atomic_path
 from .config import Batch, Job, load_batch
 from ..errors import ConfigError, FapstreamError
-from .play import PlayOptions, manifest_path_for, versions
+from ..util.jsonio import file_sha256, write_json
+from .options import RESUME_IGNORES, PlayOptions
+from .provenance import manifest_path_for, versions
 
 log = logging.getLogger(__name__)
 
 EXECUTORS = ("local", "dask", "inline")  # inline: in this process, one job after another (tests, debugging)
 SUMMARY_FORMAT = 1
-# options that cannot change an output's bytes, so --resume ignores them (renders are identical across processes)
-RESUME_IGNORES = ("workers",)
 # a dask worker runs tasks in threads; the renderer allows one GL context per process, so jobs there take turns
 _GL_LOCK = threading.Lock()
 
@@ -112,19 +112,19 @@ class JobResult:
 
 def file_fingerprint(path: str) -> dict:
     """Size, mtime and SHA-256 of a file: how --resume tells whether an input changed."""
-    from .goldens import file_sha256
-
     st = os.stat(path)
     return {"size": st.st_size, "mtime_ns": st.st_mtime_ns, "sha256": file_sha256(path)}
 
 
 def job_input_files(job: Job) -> list[str]:
-    """The files a job's output depends on: the .fap, the audio, and a bank file (rig words are covered by versions)."""
+    """The files a job's output depends on: the .fap, the audio, and the bank's files (a bank file, a recipes
+    file; the built-in head is covered by versions)."""
+    from ..bank.sources import BankSpec
+
     out = [job.input]
     if job.options.audio:
         out.append(job.options.audio)
-    if job.options.bank.endswith(".npz"):
-        out.append(job.options.bank)
+    out += BankSpec.parse(job.options.bank).files()
     return [os.path.abspath(p) for p in out]
 
 
@@ -136,19 +136,12 @@ def _same_file(recorded: dict | None, path: str) -> bool:
         return False
     if st.st_mtime_ns == recorded.get("mtime_ns"):
         return True
-    from .goldens import file_sha256
-
     return file_sha256(path) == recorded.get("sha256")  # touched but unchanged (a fresh checkout, a copy)
 
 
 def options_record(opts: PlayOptions) -> dict:
     """A job's options as the manifest records them, minus the ones that cannot change the output."""
-    from .play import _jsonable
-
-    d = _jsonable(asdict(opts))
-    for k in RESUME_IGNORES:
-        d.pop(k, None)
-    return d
+    return opts.record(lambda o: o.output)
 
 
 def _outputs_exist(job: Job, manifest: dict) -> bool:
@@ -254,14 +247,12 @@ def _prepare_folders(job: Job) -> None:
 
 def _record_batch_info(manifest_path: str, spec: JobSpec) -> None:
     """Add what --resume needs (input fingerprints) to the manifest the player wrote."""
-    from .play import _write_json
-
     with open(manifest_path, encoding="utf-8") as fh:
         manifest = json.load(fh)
     job = spec.job
     manifest["batch"] = {"file": spec.batch_path, "job": job.name, "index": job.index,
                          "inputs": {p: file_fingerprint(p) for p in job_input_files(job)}}
-    _write_json(manifest_path, manifest)
+    write_json(manifest_path, manifest)
 
 
 def run_job(spec: JobSpec) -> JobResult:

@@ -1,42 +1,53 @@
 """A FAP stream solved against a bank, kept compactly: one small record per frame on disk.
 
 Solving is sequential (the GA warm-starts from the previous frame) and cheap; rendering is the
-bottleneck and runs in parallel. So the stream is solved first into a memory-mapped file of records
-(bank weights per region and the rigid pose, a few hundred bytes a frame), whatever its length,
-and renderers read the frames they need from it: peak memory does not grow with the clip.
+bottleneck and runs in parallel. So frames are solved into a memory-mapped file of records (bank
+weights per region and the rigid pose, a few hundred bytes a frame), whatever the stream's length,
+and every renderer reads the frames it needs from it: peak memory does not grow with the clip.
+
+Solving and rendering overlap: :class:`SolvedStream` carries a counter of the frames solved so far,
+shared with the render processes, and :meth:`SolvedFrames.positions` waits until its frame is
+solved. So render workers start (GL context, bank load, shaders) while the first frames are solved,
+and render each frame as soon as it is.
 """
 
 from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 from typing import Callable, Iterable
 
 import numpy as np
 
 from ..bank.bank import Bank
+from ..errors import FapstreamError
 from ..face.pose import apply_pose
 from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import FAPS
-from ..mpeg4.motion import FapToMotion, FrameTargets
-from ..solve.base import Solver
+from ..mpeg4.motion import THRUST_FAPS, FapToMotion, FrameTargets
+from ..solve.base import Solver, make_solver
 
 log = logging.getLogger(__name__)
 
+FAILED = -1  # the solved-frame counter's value once the solve has failed: waiting renderers stop
+
 
 def record_dtype(R: int, K: int, P: int, with_targets: bool) -> np.dtype:
-    """The per-frame record: region weights, head and eye rotations, eye thrust (and targets for rbf)."""
-    fields = [("weights", np.float32, (R, K)), ("head", np.float32, (3,)), ("eyes", np.float32, (2, 2)),
-              ("thrust", np.float32, (2,))]
+    """The per-frame record: region weights, head and eye rotations, eye thrust (and targets, for solvers that
+    add a displacement)."""
+    fields_ = [("weights", np.float32, (R, K)), ("head", np.float32, (3,)), ("eyes", np.float32, (2, 2)),
+               ("thrust", np.float32, (2,))]
     if with_targets:
-        fields += [("disp", np.float32, (P, 3)), ("mask", np.bool_, (P, 3))]
-    return np.dtype(fields)
+        fields_ += [("disp", np.float32, (P, 3)), ("mask", np.bool_, (P, 3))]
+    return np.dtype(fields_)
 
 
 @dataclass
 class SolvedStream:
-    """Where a solved stream lives: the bank file and the record file (both paths, so it pickles)."""
+    """Where a solved stream lives: the bank file and the record file (paths, so it pickles), and the counter
+    of frames solved so far (shared with render processes; None once the stream is complete on disk)."""
 
     bank_path: str
     records_path: str
@@ -47,11 +58,25 @@ class SolvedStream:
     with_targets: bool
     solver: str
     solver_options: dict
+    solved: object | None = field(default=None, repr=False)  # multiprocessing Value('q') or None = all solved
 
     def records(self, mode: str = "r") -> np.memmap:
         """The records as a memory map (F,) of :func:`record_dtype`."""
         return np.memmap(self.records_path, dtype=record_dtype(self.R, self.K, self.P, self.with_targets),
                          mode=mode, shape=(self.frames,))
+
+    def wait_for(self, i: int, poll_s: float = 0.002) -> None:
+        """Block until frame i is solved; FapstreamError if the solve failed."""
+        c = self.solved
+        if c is None:
+            return
+        while True:
+            n = c.value
+            if n > i:
+                return
+            if n == FAILED:
+                raise FapstreamError("the stream's solve failed before this frame (see the error above)")
+            time.sleep(poll_s)
 
 
 def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[int, str]:
@@ -60,7 +85,7 @@ def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[i
     fp_row = {p: i for i, p in enumerate(bank.fp_ids)}
     for n in sorted(used):
         f = FAPS[n - 1]
-        if f.kind == "linear" and n in (27, 28):
+        if f.kind == "linear" and n in THRUST_FAPS:
             if not bank.eye_vertices:
                 out[n] = "the face has no separate eyeballs"
         elif f.kind == "linear":
@@ -77,53 +102,87 @@ def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[i
     return out
 
 
+def new_stream(bank: Bank, bank_path: str, solver: Solver, n_frames: int, records_path: str,
+               shared: bool = False) -> SolvedStream:
+    """An empty solved stream of ``n_frames`` records (with a process-shared counter when ``shared``)."""
+    counter = None
+    if shared:
+        import multiprocessing as mp
+
+        counter = mp.get_context("spawn").Value("q", 0, lock=False)  # one writer; readers only compare
+    out = SolvedStream(bank_path, os.fspath(records_path), n_frames, solver.R, bank.K, bank.P,
+                       solver.adds_displacement, solver.name, {}, counter)
+    out.records("w+").flush()
+    return out
+
+
+def solve_into(stream: SolvedStream, bank: Bank, solver: Solver, frames: Iterable[FapFrame], masked: str = "zero",
+               used: Iterable[int] | None = None, progress: Callable[[int], None] | None = None,
+               cancelled: Callable[[], bool] | None = None) -> SolvedStream:
+    """Solve every frame in order into ``stream``'s records, advancing its counter as each is written; stop
+    early (the counter marking the stream failed) once ``cancelled()`` says so."""
+    conv = FapToMotion(bank.fp_ids, bank.fapu, masked=masked, used=used)
+    n_frames = stream.frames
+    rec = stream.records("r+")
+    counter = stream.solved
+    solver.reset()
+    i = -1
+    try:
+        for i, frame in enumerate(frames):
+            if cancelled is not None and cancelled():
+                if counter is not None:
+                    counter.value = FAILED
+                return stream
+            if i >= n_frames:
+                raise ValueError(f"the stream yielded more than the {n_frames} frames announced")
+            t: FrameTargets = conv(frame)
+            sol = solver.solve(t)
+            r = rec[i]
+            r["weights"] = sol.weights
+            r["head"] = t.head
+            r["eyes"] = t.eyes
+            r["thrust"] = t.thrust
+            if stream.with_targets:
+                r["disp"] = t.disp
+                r["mask"] = t.mask
+            if counter is not None:
+                counter.value = i + 1  # a shared file mapping: the record is visible before the count says so
+            if progress is not None:
+                progress(i + 1)
+        if i + 1 != n_frames:
+            raise ValueError(f"the stream yielded {i + 1} frames, {n_frames} were announced")
+        rec.flush()
+    except BaseException:
+        if counter is not None:
+            counter.value = FAILED
+        raise
+    finally:
+        del rec
+    return stream
+
+
 def solve_stream(bank: Bank, bank_path: str, solver: Solver, frames: Iterable[FapFrame], n_frames: int,
                  records_path: str, masked: str = "zero", used: Iterable[int] | None = None,
                  progress: Callable[[int], None] | None = None) -> SolvedStream:
     """Solve every frame in order and write the records; ``n_frames`` is how many ``frames`` yields."""
-    conv = FapToMotion(bank.fp_ids, bank.fapu, masked=masked, used=used)
-    with_targets = solver.name == "rbf"
-    out = SolvedStream(bank_path, os.fspath(records_path), n_frames, solver.R, bank.K, bank.P, with_targets,
-                       solver.name, {})
-    rec = out.records("w+")
-    thrust_rows = [bank.fp_ids.index(p) if p in bank.fp_ids else -1 for p in ("3.5", "3.6")]
-    solver.reset()
-    i = -1
-    for i, frame in enumerate(frames):
-        if i >= n_frames:
-            raise ValueError(f"the stream yielded more than the {n_frames} frames announced")
-        t: FrameTargets = conv(frame)
-        sol = solver.solve(t)
-        r = rec[i]
-        r["weights"] = sol.weights
-        r["head"] = t.head
-        r["eyes"] = t.eyes
-        r["thrust"] = [t.disp[p, 2] if p >= 0 else 0.0 for p in thrust_rows]
-        if with_targets:
-            r["disp"] = t.disp
-            r["mask"] = t.mask
-        if progress is not None:
-            progress(i + 1)
-    if i + 1 != n_frames:
-        raise ValueError(f"the stream yielded {i + 1} frames, {n_frames} were announced")
-    rec.flush()
-    del rec
-    return out
+    stream = new_stream(bank, bank_path, solver, n_frames, records_path)
+    return solve_into(stream, bank, solver, frames, masked, used, progress)
 
 
-class StreamFrames:
+class SolvedFrames:
     """A render frame source over a solved stream: ``positions(i)`` builds frame i's mesh on demand.
 
-    Picklable (paths only); the bank and the records are opened lazily in whichever process renders.
+    Picklable (paths and the shared counter); the bank and the records are opened lazily in whichever
+    process renders, unless the bank is given (this process already has it).
     """
 
-    def __init__(self, solved: SolvedStream, start: int = 0, stop: int | None = None):
+    def __init__(self, solved: SolvedStream, start: int = 0, stop: int | None = None, bank: Bank | None = None):
         self.solved = solved
         self.start = start
         self.stop = solved.frames if stop is None else stop
-        self._bank: Bank | None = None
+        self._bank = bank
         self._rec = None
-        self._rbf = None
+        self._displacer = None
 
     def __getstate__(self):
         return {"solved": self.solved, "start": self.start, "stop": self.stop}
@@ -141,15 +200,24 @@ class StreamFrames:
             self._bank = Bank.load(self.solved.bank_path)
         return self._bank
 
-    def positions(self, i: int) -> np.ndarray:
-        """(V, 3) float32 vertex positions of frame i (relative to this source's start)."""
+    def warm(self) -> None:
+        """Load what rendering needs (the bank) before the first frame is asked for."""
+        _ = self.bank
+
+    def record(self, i: int):
+        """Frame i's record (relative to this source's start), once it is solved."""
+        self.solved.wait_for(self.start + i)
         if self._rec is None:
             self._rec = self.solved.records("r")
-        r = self._rec[self.start + i]
+        return self._rec[self.start + i]
+
+    def positions(self, i: int) -> np.ndarray:
+        """(V, 3) float32 vertex positions of frame i (relative to this source's start)."""
+        r = self.record(i)
         bank = self.bank
         pos = bank.positions(np.asarray(r["weights"]), np.float32)
         if self.solved.with_targets:
-            pos += self._rbf_disp(r)
+            pos += self._displacement(r)
         if bank.eye_vertices and np.any(r["thrust"]):
             for side, dz in zip(("L", "R"), r["thrust"]):
                 if side in bank.eye_vertices:
@@ -159,16 +227,15 @@ class StreamFrames:
                          bank.eye_centres, bank.head_follow if head.any() else None)
         return pos.astype(np.float32)
 
-    def _rbf_disp(self, r) -> np.ndarray:
-        from ..solve.base import make_solver
+    def _displacement(self, r) -> np.ndarray:
+        if self._displacer is None:
+            self._displacer = make_solver(self.solved.solver, self.bank)
+        return self._displacer.displacement(np.asarray(r["disp"], float), np.asarray(r["mask"], bool))
 
-        if self._rbf is None:
-            self._rbf = make_solver("rbf", self.bank)
-        prob = self._rbf.problem_from(np.asarray(r["disp"], float), np.asarray(r["mask"], bool))
-        if prob.M == 0:
-            return np.zeros((self.bank.V, 3))
-        return self._rbf._solve(prob)[1]
-
-    def slice(self, start: int, stop: int) -> "StreamFrames":
+    def slice(self, start: int, stop: int) -> "SolvedFrames":
         """The frames start..stop of this source, as a source of their own."""
-        return StreamFrames(self.solved, self.start + start, self.start + stop)
+        return SolvedFrames(self.solved, self.start + start, self.start + stop, self._bank)
+
+    def close(self) -> None:
+        """Drop the record map (before its folder goes)."""
+        self._rec = None

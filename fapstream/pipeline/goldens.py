@@ -14,7 +14,6 @@ come out pixel-identical to the same frames of ``fapplay FILE -o f_%04d.png`` wi
 from __future__ import annotations
 
 import datetime as _dt
-import hashlib
 import json
 import logging
 import os
@@ -27,17 +26,27 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, FapstreamError
-from .play import PlayOptions
+from ..imagecmp import (DEFAULT_TOLERANCE, Tolerance, as_rgb, compare_images, default_failure_dir, difference_image,
+                        load_png)
+from ..util.jsonio import file_sha256, write_json
+from .options import PIXEL_OPTIONS, PlayOptions
+from .prepare import prepare, stream_range
+from .provenance import gl_platform, versions
 
 log = logging.getLogger(__name__)
 
 GOLDEN_JSON = "golden.json"
 GOLDEN_FORMAT = 1
 DEFAULT_FRAME_COUNT = 3
-# options that change the pixels; workers, crf, preset, audio, export_meshes, video, strict do not
-PIXEL_OPTIONS = ("bank", "solver", "solver_options", "seed", "size", "fps", "frames", "camera", "background", "msaa",
-                 "masked", "gl")
 _FRAME_FILE = re.compile(r"^frame_(\d+)\.png$")
+
+
+def save_png(image, path) -> None:
+    """Write an (H, W, 3) uint8 image as PNG (atomically), creating its folder."""
+    from ..render.video import save_png as write_png
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    write_png(as_rgb(image), path, compress_level=9)
 
 
 def frame_file(frame: int) -> str:
@@ -69,7 +78,6 @@ def parse_frame_list(value) -> list[int]:
 def parse_tolerance_text(value):
     """A :class:`~fapstream.testing.Tolerance` from ``"pixel=8,fraction=0.002,mean=1"``, a mapping, an int or a Tolerance."""
     from .config import parse_tolerance
-    from ..testing import DEFAULT_TOLERANCE, Tolerance
 
     if value is None:
         return DEFAULT_TOLERANCE
@@ -85,21 +93,13 @@ def default_frames(start: int, end: int, count: int = DEFAULT_FRAME_COUNT) -> li
     return sorted(set(int(round(x)) for x in np.linspace(start, end - 1, count)))
 
 
-def file_sha256(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def pixel_options(opts: PlayOptions) -> dict:
-    """The options that decide the pixels, as JSON values (what ``golden.json`` records)."""
-    from .play import _jsonable
-
-    d = _jsonable(asdict(opts))
-    return {k: d[k] for k in PIXEL_OPTIONS}
+def pixel_options(opts: PlayOptions, bank_label: str | None = None) -> dict:
+    """The options that decide the pixels, as JSON values (what ``golden.json`` records); ``bank_label`` names a
+    bank given in memory."""
+    out = opts.record(lambda o: o.pixels)
+    if bank_label is not None:
+        out["bank"] = bank_label
+    return out
 
 
 @dataclass
@@ -110,62 +110,36 @@ class RenderedFrames:
     output_range: tuple[int, int]  # the options' output frame range (start, end), end exclusive
     bank: dict  # name, entries, vertices
     fap: str
+    bank_label: str = ""  # the bank spec, or "(in memory) NAME" for a bank given as an object
 
 
 def output_range(fap_path: str, opts: PlayOptions) -> tuple[int, int, object]:
     """(start, end, FapInfo) of the output frames ``opts`` select from a .fap (end exclusive)."""
-    from ..mpeg4.info import fap_info
-    from ..mpeg4.timeline import output_frame_count
-    from .play import _frame_range
-
-    if not os.path.isfile(fap_path):
-        raise FapstreamError(f"{fap_path}: no such .fap file")
-    info = fap_info(fap_path, strict=opts.strict)
-    if info.frames == 0:
-        raise FapstreamError(f"{fap_path}: the stream has no frames")
-    n_all = output_frame_count(info.first_frame, info.last_frame, info.fps, float(opts.fps or info.fps))
-    start, end = _frame_range(n_all, opts.frames)
-    return start, end, info
+    return stream_range(os.fspath(fap_path), opts)
 
 
 def render_frames(fap_path: str | os.PathLike, frames, options: PlayOptions | None = None, bank=None) -> RenderedFrames:
     """Render only the given output frames of a .fap with the player's solve and renderer settings."""
-    from ..bank.sources import load_bank
-    from ..mpeg4.fapfile import open_fap
-    from ..mpeg4.timeline import resample
-    from .play import _framing_vertices, _render_settings, _window
     from ..render.renderer import Renderer
-    from ..solve.base import make_solver
-    from .frames import StreamFrames, solve_stream
 
-    opts = replace(options or PlayOptions(), video=True).check()
-    fap_path = os.fspath(fap_path)
-    start, end, info = output_range(fap_path, opts)
+    opts = replace(options or PlayOptions(), video=True)
+    prepared = prepare(fap_path, opts, bank=bank, render=True)
+    start, end = prepared.start, prepared.end
     wanted = parse_frame_list(frames)
     outside = [f for f in wanted if not start <= f < end]
     if outside:
         raise ConfigError(f"frames: {', '.join(map(str, outside))} outside the output frames {start}-{end - 1} "
-                          f"of {fap_path}")
-    bank = bank if bank is not None else load_bank(opts.bank)
-    solver = make_solver(opts.solver, bank, seed=opts.seed, **opts.solver_options)
-    settings = _render_settings(opts)
-    stop = wanted[-1] + 1
-    fps_out = float(opts.fps or info.fps)
+                          f"of {prepared.fap}")
     images = {}
     with tempfile.TemporaryDirectory(prefix="fapstream-check-") as tmp:
-        with open_fap(fap_path, strict=opts.strict) as reader:
-            # the bank file is never written: the frame source below is given the bank and is not pickled
-            solved = solve_stream(bank, os.path.join(tmp, "bank.npz"), solver,
-                                  _window(resample(reader, info.fps, fps_out), start, stop), stop - start,
-                                  os.path.join(tmp, "records.bin"), masked=opts.masked, used=info.faps_used)
-        source = StreamFrames(solved)
-        source._bank = bank
-        with Renderer(bank.faces, bank.neutral, bank.face_part, bank.part_names, settings,
-                      _framing_vertices(bank)) as renderer:
+        # solved up to the last wanted frame: the GA warm-starts each frame from the one before
+        source = prepared.source(prepared.solve(tmp, stop=wanted[-1] + 1))
+        b = prepared.bank
+        with Renderer(b.faces, b.neutral, b.face_part, b.part_names, prepared.settings, prepared.framing) as r:
             for f in wanted:
-                images[f] = renderer.render(source.positions(f - start))
-        del source  # closes the record memory map before the folder goes
-    return RenderedFrames(images, (start, end), {"name": bank.name, "entries": bank.K, "vertices": bank.V}, fap_path)
+                images[f] = r.render(source.positions(f - start))
+        source.close()  # the record memory map goes before its folder
+    return RenderedFrames(images, (start, end), prepared.bank_record(), prepared.fap, prepared.bank_label)
 
 
 @dataclass
@@ -175,7 +149,7 @@ class FrameCheck:
     frame: int
     status: str
     golden: str
-    comparison: object | None = None  # fapstream.testing.ImageComparison
+    comparison: object | None = None  # fapstream.imagecmp.ImageComparison
     failure_images: tuple[str, ...] = ()  # actual, expected, diff (on failure)
 
     @property
@@ -283,11 +257,9 @@ def _notes(info: dict | None, opts: PlayOptions, rendered: RenderedFrames, fap_h
     """What differs between how the goldens were made and this check (said once, so a failure is explained)."""
     if info is None:
         return [f"{golden_dir} has no {GOLDEN_JSON}; cannot tell which options the goldens were made with"]
-    from .play import versions
-
     notes = []
     old = info.get("options") or {}
-    new = pixel_options(opts)
+    new = pixel_options(opts, rendered.bank_label or None)
     changed = [f"{k} {old.get(k)!r} -> {new[k]!r}" for k in PIXEL_OPTIONS if old.get(k) != new[k]]
     if changed:
         notes.append("the goldens were made with other options: " + "; ".join(changed))
@@ -303,16 +275,14 @@ def _notes(info: dict | None, opts: PlayOptions, rendered: RenderedFrames, fap_h
 
 def _write_golden_info(golden_dir: Path, fap: str, fap_hash: str, frames: list[int], opts: PlayOptions,
                        rendered: RenderedFrames) -> None:
-    from .play import _gl_platform, _write_json, versions
-
-    _write_json(str(golden_dir / GOLDEN_JSON), {
+    write_json(str(golden_dir / GOLDEN_JSON), {
         "format": GOLDEN_FORMAT,
         "input": os.path.basename(fap),
         "input_sha256": fap_hash,
         "frames": frames,
-        "options": pixel_options(opts),
+        "options": pixel_options(opts, rendered.bank_label or None),
         "bank": rendered.bank,
-        "gl_platform": _gl_platform(),
+        "gl_platform": gl_platform(),
         "versions": versions(),
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     })
@@ -328,10 +298,9 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
     ``-expected.png`` and ``-diff.png`` into ``failure_dir`` (default ``golden_dir/_failures``).
     Update makes the folder hold exactly this check's frames (other ``frame_*.png`` are removed).
     """
-    from ..testing import compare_images, default_failure_dir, difference_image, load_png, save_png
 
     t0 = time.perf_counter()
-    opts = options or PlayOptions()
+    opts = (options or PlayOptions()).check()
     fap = os.fspath(fap_path)
     gdir = Path(golden_dir)
     tol = parse_tolerance_text(tolerance)

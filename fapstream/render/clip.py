@@ -45,6 +45,7 @@ log = logging.getLogger("fapstream.render")
 # of CPU here) costs more than it saves. Measured with scripts/bench_render.py on 2 cores (20k triangles,
 # 640x480): two processes beat one by 10-20% on 1200-frame clips and lost on 300-frame clips.
 MIN_FRAMES_PER_WORKER = 400
+SINGLE_STREAM = ("gif", "png")  # output kinds encoded as one stream (or one picture): one render process
 
 
 @runtime_checkable
@@ -99,7 +100,7 @@ def cpu_count() -> int:
 
 def resolve_workers(workers: int | None, n_frames: int, kind: str) -> int:
     """How many processes to render with: ``None``/0 = auto (one per CPU, if the clip is long enough)."""
-    if kind in ("gif", "png"):
+    if kind in SINGLE_STREAM:
         if workers not in (None, 0, 1):
             log.info("%s output is encoded as one stream; rendering with 1 worker", kind)
         return 1
@@ -160,8 +161,8 @@ def render_clip(source: FrameSource, faces: np.ndarray, neutral: np.ndarray, fac
     if n <= 0:
         raise ConfigError("the clip has no frames")
     if kind == "png" and n != 1:
-        raise ConfigError(f"output {output}: a .png holds one frame but the clip has {n}; "
-                          f"use a pattern such as frame_%04d.png")
+        raise ConfigError(f"output {output}: a .png holds one frame but the clip has {n}; use a pattern such as "
+                          f"frame_%04d.png (fapplay writes a contact sheet: fapstream.pipeline.outputs)")
     n_workers = resolve_workers(workers, n, kind)
     with _terminate_raises():
         try:

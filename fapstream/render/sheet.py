@@ -4,6 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+SHEET_FRAMES = 12  # frames a contact sheet of a clip shows, spread over it
+
+
+def sheet_frames(n: int, count: int = SHEET_FRAMES) -> list[int]:
+    """The frame indices a contact sheet of an n-frame clip shows: ``count`` spread evenly, first and last included."""
+    return sorted(set(int(round(x)) for x in np.linspace(0, n - 1, min(n, count))))
+
 
 def tile(images: list[np.ndarray], labels: list[str], columns: int = 4, label_height: int = 18,
          background=(24, 24, 28)) -> np.ndarray:

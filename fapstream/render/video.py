@@ -119,18 +119,21 @@ def fps_fraction(fps) -> Fraction:
 # --------------------------------------------------------------------------------------------- writers
 
 
+# extension -> output kind; a .png whose name holds a %d field is a sequence (see output_kind)
+KINDS = {**{ext: "video" for ext in VIDEO_EXTENSIONS}, ".gif": "gif", ".png": "png"}
+
+
 def output_kind(path: str | os.PathLike) -> str:
     """What an output path asks for: 'video', 'gif', 'png-sequence' or 'png'; :class:`ConfigError` otherwise."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
-    if ext in VIDEO_EXTENSIONS:
-        return "video"
-    if ext == ".gif":
-        return "gif"
-    if ext == ".png":
-        return "png-sequence" if _PATTERN.search(os.path.basename(path)) else "png"
-    raise ConfigError(f"output {path}: unknown kind {ext or '(no extension)'}; use one of "
-                      f"{', '.join(VIDEO_EXTENSIONS)}, .gif, .png or a PNG pattern like frames/f_%04d.png")
+    kind = KINDS.get(ext)
+    if kind is None:
+        raise ConfigError(f"output {path}: unknown kind {ext or '(no extension)'}; use one of "
+                          f"{', '.join(VIDEO_EXTENSIONS)}, .gif, .png or a PNG pattern like frames/f_%04d.png")
+    if kind == "png" and _PATTERN.search(os.path.basename(path)):
+        return "png-sequence"
+    return kind
 
 
 class FrameWriter:
@@ -542,6 +545,9 @@ class PngSequenceWriter(FrameWriter):
         shutil.rmtree(self._tmpdir, ignore_errors=True)
 
 
+WRITERS = {"video": VideoWriter, "gif": GifWriter, "png-sequence": PngSequenceWriter, "png": PngWriter}
+
+
 def open_writer(path: str | os.PathLike, fps, size: tuple[int, int], audio: str | os.PathLike | None = None,
                 crf: int = 18, preset: str = "veryfast") -> FrameWriter:
     """A writer for ``path`` chosen by its extension: .mp4/.m4v/.mov/.mkv, .gif, .png, or a %04d .png pattern.
@@ -556,11 +562,7 @@ def open_writer(path: str | os.PathLike, fps, size: tuple[int, int], audio: str 
     try:
         if kind == "video":
             return VideoWriter(path, fps, size, audio=audio, crf=crf, preset=preset)
-        if kind == "gif":
-            return GifWriter(path, fps, size)
-        if kind == "png-sequence":
-            return PngSequenceWriter(path, fps, size)
-        return PngWriter(path, fps, size)
+        return WRITERS[kind](path, fps, size)
     except FapstreamError:
         raise
     except OSError as e:

@@ -97,6 +97,9 @@ class Solver(ABC):
 
     name = "base"
     uses_regions = True  # whether the solver honours the regions option
+    # True: solutions carry a whole-mesh displacement (a bank-free solver); players then keep each frame's
+    # targets so that :meth:`displacement` can rebuild it wherever the frame is rendered
+    adds_displacement = False
 
     def __init__(self, bank: Bank, seed: int = 0, regions: str | bool = "auto"):
         self.bank = bank
@@ -143,6 +146,10 @@ class Solver(ABC):
         self.prev = low
         weights = low if w_hl is None else low + w_hl[None, :]
         return Solution(weights, disp, info)
+
+    def displacement(self, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(V, 3) displacement this solver adds for FP targets disp (P, 3) on mask (P, 3) (``adds_displacement``)."""
+        raise NotImplementedError(f"solver {self.name} adds no displacement")
 
     def _after_neutral(self) -> None:
         """Hook: a frame was answered with the neutral face (no search ran)."""

@@ -18,6 +18,7 @@ class RBFSolver(Solver):
 
     name = "rbf"
     uses_regions = False
+    adds_displacement = True
 
     def __init__(self, bank, seed: int = 0, regions="off", kernel: str = "thin_plate_spline", smoothing: float = 0.0):
         self.kernel, self.smoothing = kernel, float(smoothing)
@@ -54,3 +55,10 @@ class RBFSolver(Solver):
             op = self._operator(prob.fp[sel])
             disp[self._moving, axis] = op @ prob.t[sel]
         return np.zeros((1, self.bank.K)), disp, {}
+
+    def displacement(self, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """(V, 3) spline displacement for FP targets disp (P, 3) on the components of mask (P, 3)."""
+        prob = self.problem_from(np.asarray(disp, float), np.asarray(mask, bool))
+        if prob.M == 0:
+            return np.zeros((self.bank.V, 3))
+        return self._solve(prob)[1]

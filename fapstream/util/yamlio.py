@@ -101,3 +101,8 @@ def line_of(container, key) -> int | None:
     """Line of ``key`` in a LineDict/LineList, or None for plain containers."""
     f = getattr(container, "line_of", None)
     return f(key) if f else None
+
+
+def load_yaml_text(text: str):
+    """One YAML value from a short text (a flag's value), with the same number rules as files."""
+    return load_yaml("<text>", text)

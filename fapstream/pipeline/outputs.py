@@ -1,0 +1,137 @@
+"""Outputs chosen by extension, from one table.
+
+Each kind of output the player writes is an :class:`Output` registered for its extensions with
+:func:`register`: it checks a target before anything is solved (:meth:`Output.check`), says how many
+render processes it will start (:meth:`Output.workers`, so the player writes the bank file for them
+only when needed), and writes the solved frames (:meth:`Output.write`). Rendered outputs (``.mp4``
+and the other video containers, ``.gif``, ``.png`` — one frame, or a contact sheet of a clip — and
+``%04d.png`` sequences) share one handler over :func:`fapstream.render.render_clip`; exporters that
+write no pixels (an animated ``.glb``) register their own.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Callable
+
+from ..errors import ConfigError
+from ..util.atomic import check_writable_folder
+
+
+class Output:
+    """One kind of output: checks its target, says its render processes, writes solved frames."""
+
+    name = "?"
+
+    def check(self, path: str, n_frames: int, prepared) -> None:
+        """Raise now (a one-line FapstreamError) if ``path`` cannot be written for this play."""
+        check_writable_folder(path)
+
+    def workers(self, path: str, n_frames: int, requested: int | None) -> int:
+        """How many render processes :meth:`write` starts besides this one (0: none)."""
+        return 0
+
+    def write(self, prepared, source, path: str, progress: Callable[[int], None] | None = None) -> int:
+        """Write the solved frames of ``source`` to ``path``; returns the render processes used."""
+        raise NotImplementedError
+
+
+class RenderedOutput(Output):
+    """Video, GIF, PNG (frame or contact sheet) and PNG sequences: rendered by :func:`fapstream.render.render_clip`."""
+
+    name = "rendered"
+
+    def check(self, path: str, n_frames: int, prepared) -> None:
+        """The folder, the kind, and the encoder the kind needs."""
+        super().check(path, n_frames, prepared)
+        from ..render.video import check_encoder, check_video_options, output_kind
+
+        kind = output_kind(path)
+        if kind in ENCODERS:
+            check_encoder(ENCODERS[kind])
+        if kind == "video":
+            check_video_options(prepared.options.crf, prepared.options.preset)
+        elif prepared.options.audio is not None:
+            raise ConfigError(f"output {path}: audio needs a video output")
+
+    def workers(self, path: str, n_frames: int, requested: int | None) -> int:
+        """The processes render_clip starts (the same rule it applies); this process renders the first range."""
+        from ..render.clip import resolve_workers
+        from ..render.video import output_kind
+
+        return resolve_workers(requested, n_frames, output_kind(path))
+
+    def write(self, prepared, source, path: str, progress: Callable[[int], None] | None = None) -> int:
+        """Render every frame into ``path``."""
+        from ..render.clip import render_clip
+
+        b, o = prepared.bank, prepared.options
+        res = render_clip(source, b.faces, b.neutral, b.face_part, b.part_names, prepared.settings, path,
+                          fps=prepared.fps, workers=o.workers, audio=o.audio, progress=progress, crf=o.crf,
+                          preset=o.preset, frame_vertices=prepared.framing)
+        return res.workers
+
+
+class PngOutput(RenderedOutput):
+    """A ``.png``: the frame itself for a one-frame clip, a labelled contact sheet of a longer one (a
+    ``%04d.png`` pattern is a sequence, rendered like a video)."""
+
+    name = "png"
+
+    def _sheet(self, path: str, n_frames: int) -> bool:
+        from ..render.video import output_kind
+
+        return output_kind(path) == "png" and n_frames > 1
+
+    def workers(self, path: str, n_frames: int, requested: int | None) -> int:
+        """A sheet renders in this process."""
+        return 0 if self._sheet(path, n_frames) else super().workers(path, n_frames, requested)
+
+    def write(self, prepared, source, path: str, progress: Callable[[int], None] | None = None) -> int:
+        """A sheet of SHEET_FRAMES frames spread over the clip, labelled with their output frame numbers; else as
+        every rendered output."""
+        if not self._sheet(path, len(source)):
+            return super().write(prepared, source, path, progress)
+        from ..render import Renderer, save_png
+        from ..render.sheet import sheet_frames, tile
+
+        b = prepared.bank
+        picks = sheet_frames(len(source))
+        with Renderer(b.faces, b.neutral, b.face_part, b.part_names, prepared.settings, prepared.framing) as r:
+            images = [r.render(source.positions(i)) for i in picks]
+        save_png(tile(images, [f"frame {prepared.start + i}" for i in picks], columns=4), path)
+        return 1
+
+
+ENCODERS = {"video": "libx264", "gif": "gif"}  # output kind -> the ffmpeg encoder it needs
+
+OUTPUTS: dict[str, Output] = {}
+
+
+def register(suffixes: tuple[str, ...], handler: Output) -> Output:
+    """Make ``handler`` the output for paths ending in any of ``suffixes`` (lower case, with the dot)."""
+    for s in suffixes:
+        OUTPUTS[s.lower()] = handler
+    return handler
+
+
+def _register_rendered() -> None:
+    from ..render.video import KINDS
+
+    register(tuple(k for k in KINDS if k != ".png"), RenderedOutput())
+    register((".png",), PngOutput())
+
+
+_register_rendered()
+
+
+def output_for(path: str | os.PathLike) -> Output:
+    """The output handler of ``path`` by its extension; ConfigError listing the known ones."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    handler = OUTPUTS.get(ext)
+    if handler is None:
+        raise ConfigError(f"output {path}: unknown kind {ext or '(no extension)'}; use one of "
+                          f"{', '.join(sorted(OUTPUTS))} or a PNG pattern like frames/f_%04d.png")
+    return handler
+

@@ -1,0 +1,106 @@
+"""The layout shows the architecture: each sub-package imports only what its docstring allows, no module
+imports another module's underscore names, and the golden-image code imports one way only."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parent.parent / "fapstream"
+
+# what each part may import (besides itself); the sub-packages' docstrings say the same in words
+ALLOWED = {
+    "errors": set(),
+    "util": {"errors"},
+    "imagecmp": set(),
+    "mpeg4": {"errors", "util"},
+    "face": {"errors", "util", "mpeg4"},
+    "head": {"errors", "util", "mpeg4", "face"},
+    "importers": {"errors", "util", "mpeg4", "face"},
+    "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render"},
+    "solve": {"errors", "util", "mpeg4", "face", "bank"},
+    "render": {"errors", "util"},
+    "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solve", "render"},
+    "testing": {"errors", "util", "imagecmp", "pipeline", "render"},
+    "pytest_plugin": {"testing"},
+    "cli": {"errors", "util", "mpeg4", "bank", "solve", "render", "pipeline"},
+    "__main__": {"cli"},
+    "__init__": set(),
+}
+
+
+def _modules():
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(PKG.parent).with_suffix("")
+        parts = list(rel.parts)
+        is_pkg = parts[-1] == "__init__"
+        name = ".".join(parts[:-1] if is_pkg else parts)
+        yield path, name, name if is_pkg else name.rsplit(".", 1)[0]
+
+
+def _imports(path, package):
+    """(imported module, names) of every fapstream import in a file, relative imports resolved."""
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target == "fapstream" or target.startswith("fapstream."):
+                yield target, [a.name for a in node.names]
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("fapstream"):
+                    yield a.name, []
+
+
+def _part(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def _target_parts(target: str, names: list[str]) -> set[str]:
+    if target == "fapstream":  # from fapstream import X, or from .. import __version__
+        return {n if (PKG / n).exists() or (PKG / f"{n}.py").exists() else "__init__" for n in names}
+    return {_part(target)}
+
+
+MODULES = list(_modules())
+
+
+@pytest.mark.parametrize("path, module, package", MODULES, ids=[m for _, m, _ in MODULES])
+def test_imports_follow_the_layers(path, module, package):
+    own = _part(module)
+    bad = []
+    for target, names in _imports(path, package):
+        for part in _target_parts(target, names) - {own, "__init__"}:
+            if part not in ALLOWED[own]:
+                bad.append(f"{target} ({part})")
+    assert not bad, f"{module} may import {sorted(ALLOWED[own])}, imports {bad}"
+
+
+@pytest.mark.parametrize("path, module, package", MODULES, ids=[m for _, m, _ in MODULES])
+def test_no_module_imports_another_modules_private_names(path, module, package):
+    private = [(t, n) for t, names in _imports(path, package) for n in names
+               if n.startswith("_") and not n.startswith("__")]
+    assert not private, f"{module} imports private names {private}"
+
+
+def test_every_sub_package_says_what_it_holds_and_may_import():
+    for init in sorted(PKG.glob("*/__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
+        assert "May import" in doc or "may import" in doc, f"{init.parent.name}/__init__.py: no import rule in its docstring"
+
+
+def test_image_comparison_imports_nothing_of_fapstream_and_goldens_do_not_import_testing():
+    assert not list(_imports(PKG / "imagecmp.py", "fapstream"))
+    goldens = {t for t, _ in _imports(PKG / "pipeline" / "goldens.py", "fapstream.pipeline")}
+    assert not any(t.startswith("fapstream.testing") for t in goldens)
+
+
+def test_no_module_shadows_the_standard_library():
+    import sys
+
+    names = {p.stem for p in PKG.rglob("*.py")} | {p.name for p in PKG.iterdir() if p.is_dir()}
+    assert not (names & set(sys.stdlib_module_names)), names & set(sys.stdlib_module_names)
