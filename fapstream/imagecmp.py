@@ -69,6 +69,7 @@ class ImageComparison:
 
 
 def as_rgb(image) -> np.ndarray:
+    """An image as (H, W, 3) uint8 (grey expanded, alpha dropped); ValueError for anything else."""
     a = np.asarray(image)
     if a.ndim == 2:
         a = np.repeat(a[:, :, None], 3, axis=2)

@@ -31,6 +31,7 @@ class _Where:
         self.path, self.container, self.key, self.prefix = path, container, key, prefix
 
     def error(self, message: str) -> ConfigError:
+        """A ConfigError naming the file, line and YAML path."""
         line = line_of(self.container, self.key)
         loc = f"{self.path}:{line}" if line else self.path
         return ConfigError(f"{loc}: {self.prefix}: {message}")

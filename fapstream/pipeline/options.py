@@ -93,6 +93,7 @@ def _bool(value, where):
 
 
 def parse_text(value, where):
+    """A non-empty text value."""
     if not isinstance(value, str) or not value:
         raise where.error(f"expected a text value, got {value!r}")
     return value

@@ -97,6 +97,7 @@ def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: floa
     lock = threading.Lock()  # the solve thread and the render both report progress
 
     def report(phase):
+        """A progress callback for one phase (None when nobody listens)."""
         if progress is None:
             return None
 
