@@ -2,9 +2,9 @@
 
 Everything that can be checked (input file, bank, size, output folder, codec, audio) is checked
 before the first frame is solved (:func:`~fapstream.pipeline.prepare.prepare`). Frames are solved in
-a background thread into a compact record file (:mod:`fapstream.pipeline.frames`) while the render
-starts: render processes open their GL context, load the bank and compile shaders during the solve,
-then render each frame as soon as it is solved. Every output is written to a temporary name and
+a background thread into a compact record file (:mod:`fapstream.pipeline.frames`) while render
+processes start: they open their GL context, load the bank and compile shaders during the solve, then
+render each frame as soon as it is solved. A render in this process alone solves first. Every output is written to a temporary name and
 renamed at the end, so a failed or interrupted play leaves nothing at the target path; a JSON
 manifest beside the output records what was done (:mod:`fapstream.pipeline.provenance`).
 """
@@ -48,8 +48,9 @@ class _Solving:
         self.error: BaseException | None = None
         self.seconds = 0.0
         self.cancelled = False
-        self._thread = threading.Thread(target=self._run, args=(prepared, stream, progress),
-                                        name="fapstream-solve", daemon=True)
+        self._args = (prepared, stream, progress)
+        self._started = False
+        self._thread = threading.Thread(target=self._run, args=self._args, name="fapstream-solve", daemon=True)
 
     def _run(self, prepared, stream, progress):
         t0 = time.perf_counter()
@@ -60,15 +61,23 @@ class _Solving:
         self.seconds = time.perf_counter() - t0
 
     def start(self) -> "_Solving":
-        """Start solving."""
+        """Start solving in the background."""
         self._thread.start()
+        self._started = True
         return self
+
+    def run(self) -> None:
+        """Solve now, in this thread (errors raise here)."""
+        self._run(*self._args)
+        if self.error is not None:
+            raise self.error
 
     def finish(self, failed: bool = False) -> None:
         """Wait for the solve; raise its error (unless the render already failed)."""
         if failed:
             self.cancelled = True
-        self._thread.join()
+        if self._started:
+            self._thread.join()
         if self.error is not None and not failed:
             raise self.error
 
@@ -109,9 +118,16 @@ def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: floa
     workers_used = 0
     with tempfile.TemporaryDirectory(prefix="fapstream-") as tmp:
         workers = handler.workers(output, n, opts.workers) if handler is not None else 0
-        # only render processes load the bank from a file; this process has it
-        stream = prepared.new_stream(tmp, shared=True, bank_file=workers > 1)
-        solving = _Solving(prepared, stream, report("solve")).start()
+        # only render processes load the bank from a file; this process has it. The solve overlaps the render
+        # only when render processes start: in one process a solve thread competes with the renderer's own
+        # start-up for the interpreter, which measured slower than solving first (scripts/bench_play.py)
+        overlap = workers > 1
+        stream = prepared.new_stream(tmp, shared=overlap, bank_file=overlap)
+        solving = _Solving(prepared, stream, report("solve"))
+        if overlap:
+            solving.start()
+        else:
+            solving.run()
         source = prepared.source(stream)
         failed = True
         try:
