@@ -474,6 +474,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stderr.close()
         return 0
+    except SystemExit:
+        raise
+    except BaseException as e:  # the last resort: a bug, never a user's input (the fuzz tests hold it to that)
+        if args.verbosity > 0:
+            import traceback
+
+            traceback.print_exc()
+        print(f"fapplay: internal error: {type(e).__name__}: {_one_line(str(e))}; run with --verbose for the traceback",
+              file=sys.stderr)
+        return INTERNAL_ERROR
+
+
+INTERNAL_ERROR = 70  # EX_SOFTWARE
+
+
+def _one_line(text: str, limit: int = 300) -> str:
+    line = " / ".join(part.strip() for part in text.splitlines() if part.strip())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ import json
 import logging
 import os
 import re
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 from ..errors import ConfigError, FapstreamError
 from ..imagecmp import (DEFAULT_TOLERANCE, Tolerance, as_rgb, compare_images, default_failure_dir, difference_image,
                         load_png)
+from ..util.atomic import temporary_run_folder
 from ..util.jsonio import file_sha256, write_json
 from .options import PIXEL_OPTIONS, PlayOptions
 from .prepare import prepare, stream_range
@@ -131,7 +131,7 @@ def render_frames(fap_path: str | os.PathLike, frames, options: PlayOptions | No
         raise ConfigError(f"frames: {', '.join(map(str, outside))} outside the output frames {start}-{end - 1} "
                           f"of {prepared.fap}")
     images = {}
-    with tempfile.TemporaryDirectory(prefix="fapstream-check-") as tmp:
+    with temporary_run_folder("check") as tmp:
         # solved up to the last wanted frame: the GA warm-starts each frame from the one before
         source = prepared.source(prepared.solve(tmp, stop=wanted[-1] + 1))
         b = prepared.bank

@@ -37,6 +37,13 @@ __all__ = [
 
 DEFAULT_SOLVER = "ga"
 CAMERA_KEYS = {"yaw": "yaw_deg", "pitch": "pitch_deg", "distance": "distance", "fov": "fov_deg"}
+# documented limits (README, "Bad input"): what a render, a solve and an encoder can be asked to hold
+MAX_SIDE = 8192  # pixels per side of a picture
+MAX_FPS = 1000.0  # output frames per second
+MAX_WORKERS = 64  # render processes
+MAX_SEED = 2**63 - 1
+CAMERA_RANGES = {"yaw_deg": (-360.0, 360.0), "pitch_deg": (-89.0, 89.0), "fov_deg": (1.0, 150.0),
+                 "distance": (1e-6, 1e9)}
 
 
 class Where(Protocol):
@@ -114,7 +121,7 @@ def _mapping(value, where):
 def _workers(value, where):
     if value in ("auto", None, 0):
         return None
-    return _number(int, 1)(value, where)
+    return _number(int, 1, MAX_WORKERS)(value, where)
 
 
 def _solver(value, where):
@@ -149,6 +156,8 @@ def parse_size(value, where=None) -> tuple[int, int]:
         raise _err(where, f"expected WxH such as 640x480, got {value!r}") from None
     if w <= 0 or h <= 0 or w % SIZE_MULTIPLE or h % SIZE_MULTIPLE:
         raise _err(where, f"expected WxH with multiples of {SIZE_MULTIPLE}, got {w}x{h}")
+    if w > MAX_SIDE or h > MAX_SIDE:
+        raise _err(where, f"expected WxH of at most {MAX_SIDE}x{MAX_SIDE}, got {w}x{h}")
     return w, h
 
 
@@ -194,6 +203,9 @@ def parse_camera(value, where=None) -> dict:
             raise _err(where, f"unknown camera key {k!r} (expected yaw, pitch, distance, fov)")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise _err(where, f"camera.{k}: expected a number, got {v!r}")
+        lo, hi = CAMERA_RANGES[known[k]]
+        if not lo <= v <= hi:
+            raise _err(where, f"camera.{k}: expected {lo:g}..{hi:g}, got {v!r}")
         out[known[k]] = float(v)
     return out
 
@@ -293,12 +305,12 @@ class PlayOptions:
                                   action="merge", text=key_values,
                                   help="a solver option, e.g. generations=150 or regions=on (repeatable)",
                                   doc="mapping passed to the solver")
-    seed: int = option(0, _number(int, 0), group=FACE, pixels=True, metavar="N",
+    seed: int = option(0, _number(int, 0, MAX_SEED), group=FACE, pixels=True, metavar="N",
                        help="random seed; fixes every random choice [0]", doc="integer")
     masked: str = option(DEFAULT_MASKED, _choice(MASKED_POLICIES), group=FACE, pixels=True, text=str,
                          help=f"what a FAP masked off in a frame means: {', '.join(MASKED_POLICIES)} [zero]",
                          doc=" | ".join(MASKED_POLICIES))
-    fps: float | None = option(None, _optional(_number(float, 0.001)), group=TIMING, pixels=True, metavar="FPS",
+    fps: float | None = option(None, _optional(_number(float, 0.001, MAX_FPS)), group=TIMING, pixels=True, metavar="FPS",
                                help="output frame rate; the stream is resampled by interpolating FAP values "
                                     "[the stream's]",
                                doc="output frame rate", yaml_default="the stream's")

@@ -11,8 +11,8 @@ manifest beside the output records what was done (:mod:`fapstream.pipeline.prove
 
 from __future__ import annotations
 
+import contextlib
 import os
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -20,6 +20,8 @@ from typing import Callable
 
 from ..bank.bank import Bank
 from ..errors import ConfigError
+from ..render.clip import terminate_raises
+from ..util.atomic import check_writable_folder, temporary_run_folder
 from ..util.jsonio import write_json
 from .options import PlayOptions
 from .outputs import output_for
@@ -116,7 +118,14 @@ def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: floa
         return call
 
     workers_used = 0
-    with tempfile.TemporaryDirectory(prefix="fapstream-") as tmp:
+    target = output or opts.export_meshes
+    mpath = manifest_path_for(target) if target else None
+    if mpath is not None:
+        check_writable_folder(mpath)  # before any work: a manifest that cannot be written must not fail at the end
+        # an old manifest must not describe the new output if this run fails half-way (--resume then re-renders)
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(mpath)
+    with terminate_raises(), temporary_run_folder("play") as tmp:
         workers = handler.workers(output, n, opts.workers) if handler is not None else 0
         # only render processes load the bank from a file; this process has it. The solve overlaps the render
         # only when render processes start: in one process a solve thread competes with the renderer's own
@@ -148,9 +157,6 @@ def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: floa
         timings["solve"] = solving.seconds
     timings["total"] = time.perf_counter() - t0
     manifest = play_manifest(prepared, output, workers_used, timings)
-    mpath = None
-    target = output or opts.export_meshes
-    if target:
-        mpath = manifest_path_for(target)
+    if mpath is not None:
         write_json(mpath, manifest)
     return PlayResult(output, n, prepared.fps, timings, manifest, mpath)

@@ -23,7 +23,6 @@ import os
 import queue as queue_mod
 import shutil
 import signal
-import tempfile
 import threading
 import time
 import traceback
@@ -32,7 +31,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..util.atomic import atomic_path, check_writable_folder
+from ..util.atomic import atomic_path, check_writable_folder, run_folder
 from ..errors import ConfigError, RenderError
 from . import gl
 from .settings import RenderSettings, check_size
@@ -118,7 +117,7 @@ def split_range(n: int, parts: int) -> list[range]:
 
 
 @contextlib.contextmanager
-def _terminate_raises():
+def terminate_raises():
     """Turn SIGTERM into SystemExit while rendering, so cleanup runs (main thread, default handler only)."""
     installed = False
     if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
@@ -164,7 +163,7 @@ def render_clip(source: FrameSource, faces: np.ndarray, neutral: np.ndarray, fac
         raise ConfigError(f"output {output}: a .png holds one frame but the clip has {n}; use a pattern such as "
                           f"frame_%04d.png (fapplay writes a contact sheet: fapstream.pipeline.outputs)")
     n_workers = resolve_workers(workers, n, kind)
-    with _terminate_raises():
+    with terminate_raises():
         try:
             if n_workers == 1:
                 _render_serial(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
@@ -388,7 +387,7 @@ def _render_parallel(source, faces, neutral, face_part, part_names, settings, ou
     ctx = mp.get_context("spawn")
     messages = ctx.Queue()
     table = ctx.Array("q", [x for r in ranges for x in (r.start, r.stop)])  # (cur, end) per process
-    tmpdir = tempfile.mkdtemp(prefix="fapstream-segments-")
+    tmpdir = run_folder("segments")
     procs: list = []
     seq_writer = PngSequenceWriter(output, rate, settings.size) if kind == "png-sequence" else None
     tracker = _Tracker(len(ranges), ranges, progress)
