@@ -72,31 +72,46 @@ class FapEncoder:
             yield self.frame(i, p)
 
 
+MAX_FPS = 1000.0
+
+
 def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, rotations: bool = True) -> int:
-    """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file."""
+    """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file.
+
+    The archive is checked before anything is read (:mod:`fapstream.util.npzio`) and streamed a frame at a
+    time, so its size does not matter; non-finite positions or fps are an error naming the file and member."""
     import os
 
     from ..errors import FapstreamError
     from ..mpeg4.fapfile import write_fap
+    from ..util.atomic import check_writable_folder
+    from ..util.npzio import Npz
 
     if not os.path.isfile(meshes):
         raise FapstreamError(f"{meshes}: no such mesh file")
-    try:
-        z = np.load(meshes, mmap_mode="r", allow_pickle=False)
-    except Exception as e:
-        raise FapstreamError(f"{meshes}: not a readable .npz ({e})") from None
-    with z:
+    check_writable_folder(output)
+    with Npz(meshes, "mesh sequence", streamed=("positions",)) as z:
         if "positions" not in z:
             raise FapstreamError(f"{meshes}: expected an array 'positions' (frames x vertices x 3)")
-        pos = z["positions"]
-        if pos.ndim != 3 or pos.shape[1:] != (bank.V, 3):
-            raise FapstreamError(f"{meshes}: positions are {pos.shape}; the bank {bank.name!r} needs "
+        m = z.check("positions", kinds="f")
+        if len(m.shape) != 3 or m.shape[1:] != (bank.V, 3):
+            raise FapstreamError(f"{meshes}: positions are {m.shape}; the bank {bank.name!r} needs "
                                  f"(frames, {bank.V}, 3) in its vertex order")
-        if fps is None:
-            fps = float(z["fps"]) if "fps" in z else 25.0
+        if fps is None and "fps" in z:
+            value = z.array("fps", kinds="fiu", shape=())
+            fps = float(value)
+            if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
+                raise z.error("fps", f"expected a frame rate in (0, {MAX_FPS:g}], got {value!r}")
+        fps = 25.0 if fps is None else fps
         enc = FapEncoder(bank, rotations=rotations)
-        return write_fap(output, enc.frames(np.asarray(pos[i]) for i in range(len(pos))), fps,
-                         name=os.path.basename(output), nframes=len(pos))
+
+        def frames():
+            for i, p in enumerate(z.rows("positions")):
+                if not np.isfinite(p).all():
+                    raise z.error("positions", f"frame {i} holds NaN or infinite coordinates")
+                yield enc.frame(i, np.asarray(p, dtype=np.float64))
+
+        return write_fap(output, frames(), fps, name=os.path.basename(output), nframes=m.shape[0])
 
 
 def default_rigid_vertices(bank: Bank) -> np.ndarray:

@@ -49,6 +49,15 @@ def save_png(image, path) -> None:
     write_png(as_rgb(image), path, compress_level=9)
 
 
+def load_golden(path: Path):
+    """A golden PNG's pixels; FapstreamError naming the file when it is not a readable picture."""
+    try:
+        return load_png(path)
+    except (OSError, ValueError, SyntaxError) as e:  # PIL: UnidentifiedImageError is an OSError; bad chunks raise others
+        raise FapstreamError(f"{path}: not a readable golden PNG ({' '.join(str(e).split())[:120]}); re-create it "
+                             f"with --update") from None
+
+
 def frame_file(frame: int) -> str:
     """The golden file name of an output frame: 10 -> ``frame_0010.png``."""
     return f"frame_{int(frame):04d}.png"
@@ -303,6 +312,8 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
     opts = (options or PlayOptions()).check()
     fap = os.fspath(fap_path)
     gdir = Path(golden_dir)
+    if gdir.exists() and not gdir.is_dir():
+        raise FapstreamError(f"{gdir}: is a file; expected a folder of golden frames (frame_NNNN.png)")
     tol = parse_tolerance_text(tolerance)
     info = read_golden_info(gdir)
     if not update and not gdir.is_dir():
@@ -338,7 +349,7 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
             save_png(image, fdir / f"{stem}-actual.png")
             results.append(FrameCheck(f, "missing", str(golden), None, (str(fdir / f"{stem}-actual.png"),)))
             continue
-        expected = load_png(golden)
+        expected = load_golden(golden)
         cmp = compare_images(image, expected, tol)
         if cmp.passed:
             _clear_failures(fdir, [golden.name])
