@@ -72,9 +72,6 @@ class FapEncoder:
             yield self.frame(i, p)
 
 
-MAX_FPS = 1000.0
-
-
 def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, rotations: bool = True) -> int:
     """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file.
 
@@ -83,7 +80,7 @@ def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, 
     import os
 
     from ..errors import FapstreamError
-    from ..mpeg4.fapfile import write_fap
+    from ..mpeg4.fapfile import FPS_RANGE, write_fap
     from ..util.atomic import check_writable_folder
     from ..util.npzio import Npz
 
@@ -100,8 +97,10 @@ def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, 
         if fps is None and "fps" in z:
             value = z.array("fps", kinds="fiu", shape=())
             fps = float(value)
-            if not (np.isfinite(fps) and 0 < fps <= MAX_FPS):
-                raise z.error("fps", f"expected a frame rate in (0, {MAX_FPS:g}], got {value!r}")
+            if not (np.isfinite(fps) and FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
+                raise z.error("fps", f"expected a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {value!r}")
+        elif fps is not None and not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+            raise FapstreamError(f"--fps: expected a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {fps!r}")
         fps = 25.0 if fps is None else fps
         enc = FapEncoder(bank, rotations=rotations)
 
@@ -111,7 +110,10 @@ def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, 
                     raise z.error("positions", f"frame {i} holds NaN or infinite coordinates")
                 yield enc.frame(i, np.asarray(p, dtype=np.float64))
 
-        return write_fap(output, frames(), fps, name=os.path.basename(output), nframes=m.shape[0])
+        try:
+            return write_fap(output, frames(), fps, name=os.path.basename(output), nframes=m.shape[0])
+        except ValueError as e:  # a value the .fap format cannot hold (beyond its documented range)
+            raise FapstreamError(f"{meshes}: {e}") from None
 
 
 def default_rigid_vertices(bank: Bank) -> np.ndarray:

@@ -9,6 +9,16 @@ spaces, CRLF, TABs, a leading UTF-8 byte-order mark, 69-flag masks, the one-fiel
 from 0 or 1, gaps, masks changing per frame) and streams: frames are parsed one at a time. Anything
 non-standard it accepts is reported once in ``FapReader.warnings`` (not logged: callers show them); ``strict=True`` rejects it
 instead. Every problem raises :class:`~fapstream.errors.FapFormatError` naming file and line.
+
+Limits (hostile or broken input fails at the offending line instead of exhausting memory or time), in
+both tolerant and strict mode:
+
+* a line (header, comment, mask or value line) holds at most :data:`MAX_LINE_CHARS` (65,536) characters;
+  it is read in bounded chunks, so a longer line (a sparse multi-GB file, ``/dev/zero``) is never held whole;
+* the header frame rate lies in :data:`FPS_RANGE` (0.001..1000 frames per second);
+* a frame number exceeds the previous one by at most :data:`MAX_FRAME_GAP` (100,000 frames);
+* the stream spans at most :data:`MAX_STREAM_SECONDS` (24 hours) from its first frame number;
+* a low-level FAP value lies within +-:data:`MAX_FAP_VALUE` (1e6 FAPU).
 """
 
 from __future__ import annotations
@@ -28,6 +38,19 @@ KNOWN_VERSIONS = ("2.0", "2.1", "2.2")
 VISEME_RANGE = (0, 14)
 EXPRESSION_RANGE = (0, 6)
 BLEND_RANGE = (0, 63)
+# a 69-flag mask line or a value line of all 68 FAPs is under 1 KB; 64x that is still instant to tokenize
+MAX_LINE_CHARS = 65536
+# frames per second a header may declare: below 0.001 one frame lasts over 16 minutes, above 1000 no
+# animation source samples a face, and either end makes frame times overflow or vanish when resampled
+FPS_RANGE = (0.001, 1000.0)
+# every missing frame is solved as a held or interpolated frame, so a jump costs work; 100,000 frames
+# is over an hour at 25 fps and still bounded work, while typos like 10**8 are caught at their line
+MAX_FRAME_GAP = 100_000
+# the longest stream (first to last frame number): resampled output stays a bounded number of frames
+MAX_STREAM_SECONDS = 24 * 3600
+# the standard quantises FAPs to small integers and real files stay within ~1e5 FAPU (head rotations);
+# far beyond that the solvers' and the resampling's arithmetic overflows to inf/NaN
+MAX_FAP_VALUE = 1e6
 # a UTF-8 byte-order mark as the latin-1 reader sees it, and as a text stream holds it
 _BOMS = ("\u00ef\u00bb\u00bf", "\ufeff")
 _UNIDIRECTIONAL = np.array([f.unit is not None and not f.bidirectional for f in FAPS])
@@ -123,13 +146,14 @@ class FapReader:
             self.path = name or getattr(source, "name", None) or "<stream>"
             self._fh = source
             self._own = False
-        self._lines = iter(self._fh)  # one iterator: a generator source must not restart per line
+        self._lines = _bounded_lines(self._fh)  # one iterator: a generator source must not restart per line
         self.strict = strict
         self.warnings: list[str] = []
         self._warned: set[str] = set()
         self._lineno = 0
         self._frames_read = 0
         self._last_number: int | None = None
+        self._first_number: int | None = None
         self._iterating = False
         self.header = self._read_header()
 
@@ -162,6 +186,10 @@ class FapReader:
         """Tokens of the next line that is neither blank nor a comment, or None at end of file."""
         for raw in self._lines:
             self._lineno += 1
+            if len(raw) > MAX_LINE_CHARS and len(raw.rstrip("\n")) > MAX_LINE_CHARS:
+                raise self._error(f"a line longer than {MAX_LINE_CHARS} characters",
+                                  f"lines of at most {MAX_LINE_CHARS} characters (a frame's mask or value line "
+                                  f"is under 1 KB)")
             if self._lineno == 1 and raw.startswith(_BOMS):
                 # Windows editors start UTF-8 files with a byte-order mark; it is not part of the header
                 raw = raw[len(next(b for b in _BOMS if raw.startswith(b))):]
@@ -194,8 +222,9 @@ class FapReader:
             self._lenient("noname", "header without a name field")
         name = " ".join(tok[1:-2])
         fps = _finite(tok[-2])
-        if fps is None or fps <= 0:
-            raise self._error(f"frame rate {tok[-2]!r}", "a positive frame rate as the second-last header field")
+        if fps is None or not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+            raise self._error(f"frame rate {tok[-2]!r}", f"a frame rate from {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} "
+                                                         f"frames per second as the second-last header field")
         try:
             nframes = int(tok[-1])
         except ValueError:
@@ -302,10 +331,20 @@ class FapReader:
         if last is None:
             if number > 1:
                 self._lenient("start", f"first frame number is {number} (expected 0 or 1)")
+            self._first_number = number
         elif number <= last:
             raise self._error(f"frame number {number} after frame {last}", "frame numbers that increase")
+        elif number > last + MAX_FRAME_GAP:
+            raise self._error(f"frame numbers jumping from {last} to {number}",
+                              f"a jump of at most {MAX_FRAME_GAP} frames between consecutive frame numbers")
         elif number > last + 1:
             self._lenient("gap", f"frame numbers jump from {last} to {number}")
+        span = number - self._first_number + 1
+        # exact int-vs-float comparison: a frame number may be any size Python reads
+        if span > MAX_STREAM_SECONDS * self.header.fps:
+            raise self._error(f"frame number {number}: the stream would last {span / self.header.fps:.6g} s "
+                              f"from frame {self._first_number} at {self.header.fps:g} fps",
+                              f"a stream of at most {MAX_STREAM_SECONDS} s ({MAX_STREAM_SECONDS // 3600} hours)")
         self._last_number = number
         return number
 
@@ -331,6 +370,11 @@ class FapReader:
                 if _finite(t) is None:
                     raise self._error(f"{t!r} as the value of FAP {faps[j] + 1} ({FAPS[faps[j]].name}, token {pos + j + 1})",
                                       "a finite number") from None
+        big = np.flatnonzero(np.abs(arr) > MAX_FAP_VALUE)
+        if big.size:
+            j = int(big[0])
+            raise self._error(f"{tok[j]!r} as the value of FAP {faps[j] + 1} ({FAPS[faps[j]].name}, token {pos + j + 1})",
+                              f"a FAP value within +-{MAX_FAP_VALUE:g} FAPU")
         if "float" not in self._warned and any(("." in t or "e" in t or "E" in t) for t in tok):
             self._lenient("float", "non-integer FAP values (the standard text format writes integers)")
         for i in faps[_UNIDIRECTIONAL[faps] & (arr < 0)]:
@@ -356,6 +400,20 @@ class FapReader:
                           self._clamp(i1, *BLEND_RANGE, "expression_intensity1"),
                           self._clamp(s2, *EXPRESSION_RANGE, "expression_select2"),
                           self._clamp(i2, *BLEND_RANGE, "expression_intensity2"), init, d)
+
+
+def _bounded_lines(fh) -> Iterator[str]:
+    """Lines of ``fh``, a line longer than MAX_LINE_CHARS cut after MAX_LINE_CHARS + 1 characters (the reader rejects it)."""
+    if isinstance(fh, io.IOBase):
+        try:
+            readable = fh.readable()
+        except (OSError, ValueError):
+            readable = False
+        if readable:
+            # readline(n) stops after n characters: one endless line costs n characters, not the file's size
+            return iter(lambda: fh.readline(MAX_LINE_CHARS + 1), "")
+    # an iterable of lines (a generator, a custom stream) hands over whole lines: checked, not bounded
+    return iter(fh)
 
 
 def _finite(text: str) -> float | None:
@@ -409,6 +467,9 @@ def format_frame(frame: FapFrame) -> str:
         v = float(frame.values[i])
         if not math.isfinite(v):
             raise ValueError(f"frame {frame.number}: FAP {i + 1} value {v} is not finite")
+        if abs(v) > MAX_FAP_VALUE:
+            # the reader rejects it: a file written here must read back
+            raise ValueError(f"frame {frame.number}: FAP {i + 1} value {v:g} is beyond +-{MAX_FAP_VALUE:g} FAPU")
         vals.append(_fmt(v))
     return " ".join("1" if m else "0" for m in mask) + "\n" + " ".join(vals) + "\n"
 
@@ -421,8 +482,8 @@ def write_fap(target: str | os.PathLike | IO[str], frames: Iterable[FapFrame], f
     leaves nothing at the target. ``nframes`` must be given to stream an iterator of unknown length
     to a file object (the header comes first); for a path it is counted.
     """
-    if not (math.isfinite(fps) and fps > 0):
-        raise ValueError(f"fps must be a positive number, got {fps}")
+    if not (math.isfinite(fps) and FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
+        raise ValueError(f"fps must be a number from {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g}, got {fps}")
     name = " ".join(str(name).split()) or "fapstream"
     if isinstance(target, (str, os.PathLike)):
         from ..util.atomic import atomic_path

@@ -6,6 +6,9 @@ linear interpolation of its values there (when both frames transmit it; otherwis
 decides, mask included). Visemes and expressions are structured choices, not numbers: they come from
 the nearer frame, except that a selection both frames share has its intensity or blend interpolated.
 With fps_out equal to the stream's and no gaps, frames pass through unchanged.
+
+Both rates must lie in :data:`~fapstream.mpeg4.fapfile.FPS_RANGE` (0.001..1000) and the output may last
+at most :data:`MAX_OUTPUT_SECONDS` (24 hours, the reader's stream limit): at most 86,400,000 output frames.
 """
 
 from __future__ import annotations
@@ -15,12 +18,33 @@ from typing import Iterable, Iterator
 
 import numpy as np
 
-from .fapfile import Expression, FapFrame, Viseme
+from ..errors import ConfigError, FapFormatError
+from .fapfile import FPS_RANGE, MAX_STREAM_SECONDS, Expression, FapFrame, Viseme
+
+MAX_OUTPUT_SECONDS = MAX_STREAM_SECONDS
 
 
-def output_frame_count(first: int, last: int, fps_in: float, fps_out: float) -> int:
-    """Number of output frames covering stream frames first..last (each lasting 1/fps_in)."""
-    duration = (last - first + 1) / fps_in
+def check_fps(fps: float, what: str = "fps") -> float:
+    """``fps`` as a float if finite and within FPS_RANGE, else :class:`ConfigError` naming ``what``."""
+    try:
+        f = float(fps)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what} {fps!r}: expected a frame rate from {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g}") from None
+    if not (math.isfinite(f) and FPS_RANGE[0] <= f <= FPS_RANGE[1]):
+        raise ConfigError(f"{what} {fps!r}: expected a frame rate from {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g}")
+    return f
+
+
+def output_frame_count(first: int, last: int, fps_in: float, fps_out: float, source: str | None = None) -> int:
+    """Number of output frames covering stream frames first..last (each lasting 1/fps_in); ``source`` names the file in errors."""
+    fps_in = check_fps(fps_in, "stream fps")
+    fps_out = check_fps(fps_out)
+    # in frames of the input, exactly: frame numbers are ints of any size and a float span could overflow
+    span = last - first + 1
+    if span > MAX_OUTPUT_SECONDS * fps_in:
+        raise FapFormatError(source, None, f"frames {first}..{last}, {span / fps_in:.6g} s at {fps_in:g} fps",
+                             f"a stream of at most {MAX_OUTPUT_SECONDS} s ({MAX_OUTPUT_SECONDS // 3600} hours)")
+    duration = span / fps_in
     return max(1, int(math.floor(duration * fps_out + 1e-9)))
 
 
@@ -52,7 +76,8 @@ def interpolate(a: FapFrame, b: FapFrame, s: float, number: int) -> FapFrame:
 
 def resample(frames: Iterable[FapFrame], fps_in: float, fps_out: float | None = None) -> Iterator[FapFrame]:
     """Stream frames on a regular timeline at fps_out (default fps_in), numbered from 0; streams lazily."""
-    fps_out = fps_out or fps_in
+    fps_in = check_fps(fps_in, "stream fps")
+    fps_out = check_fps(fps_out or fps_in)
     it = iter(frames)
     try:
         prev = next(it)
@@ -61,6 +86,11 @@ def resample(frames: Iterable[FapFrame], fps_in: float, fps_out: float | None = 
     first = prev.number
     j = 0  # next output frame
     for cur in it:
+        if cur.number - first + 1 > MAX_OUTPUT_SECONDS * fps_in:
+            # frames that do not come from the reader (which stops such a stream at its line) are held here
+            raise FapFormatError(None, cur.line or None, f"frame number {cur.number}, "
+                                 f"{(cur.number - first + 1) / fps_in:.6g} s after frame {first}",
+                                 f"a stream of at most {MAX_OUTPUT_SECONDS} s ({MAX_OUTPUT_SECONDS // 3600} hours)")
         t_prev = (prev.number - first) / fps_in
         t_cur = (cur.number - first) / fps_in
         # output frames in [t_prev, t_cur) come from this pair; at the same rate that is prev itself

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable, Protocol
 
 from ..errors import ConfigError
+from ..mpeg4.fapfile import FPS_RANGE
 from ..mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
 from ..render.gl import CHOICES as GL_CHOICES
 from ..render.settings import MSAA_CHOICES, SIZE_MULTIPLE
@@ -39,7 +40,7 @@ DEFAULT_SOLVER = "ga"
 CAMERA_KEYS = {"yaw": "yaw_deg", "pitch": "pitch_deg", "distance": "distance", "fov": "fov_deg"}
 # documented limits (README, "Bad input"): what a render, a solve and an encoder can be asked to hold
 MAX_SIDE = 8192  # pixels per side of a picture
-MAX_FPS = 1000.0  # output frames per second
+MIN_FPS, MAX_FPS = FPS_RANGE  # output frames per second: what a .fap header may say too
 MAX_WORKERS = 64  # render processes
 MAX_SEED = 2**63 - 1
 CAMERA_RANGES = {"yaw_deg": (-360.0, 360.0), "pitch_deg": (-89.0, 89.0), "fov_deg": (1.0, 150.0),
@@ -310,7 +311,7 @@ class PlayOptions:
     masked: str = option(DEFAULT_MASKED, _choice(MASKED_POLICIES), group=FACE, pixels=True, text=str,
                          help=f"what a FAP masked off in a frame means: {', '.join(MASKED_POLICIES)} [zero]",
                          doc=" | ".join(MASKED_POLICIES))
-    fps: float | None = option(None, _optional(_number(float, 0.001, MAX_FPS)), group=TIMING, pixels=True, metavar="FPS",
+    fps: float | None = option(None, _optional(_number(float, MIN_FPS, MAX_FPS)), group=TIMING, pixels=True, metavar="FPS",
                                help="output frame rate; the stream is resampled by interpolating FAP values "
                                     "[the stream's]",
                                doc="output frame rate", yaml_default="the stream's")

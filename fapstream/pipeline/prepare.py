@@ -58,7 +58,7 @@ def stream_range(fap_path: str, opts: PlayOptions) -> tuple[int, int, FapInfo]:
     info = fap_info(fap_path, strict=opts.strict)  # one streaming pass: validates the whole file
     if info.frames == 0:
         raise FapstreamError(f"{fap_path}: the stream has no frames")
-    n_all = output_frame_count(info.first_frame, info.last_frame, info.fps, output_fps(opts, info))
+    n_all = output_frame_count(info.first_frame, info.last_frame, info.fps, output_fps(opts, info), source=fap_path)
     start, end = frame_range(n_all, opts.frames)
     return start, end, info
 

@@ -4,7 +4,8 @@ Video and GIF frames stream through a pipe into imageio-ffmpeg's bundled ffmpeg,
 with clip length. Every output is written under a temporary name in the target folder and renamed only
 when it is complete (:mod:`fapstream.util.atomic`): an interrupted or failed render leaves nothing at the target.
 An audio track is muxed in at the end, when the frame count is known, padded with silence or cut so that
-it lasts exactly frames / fps.
+it lasts exactly frames / fps; only that much of it is read, and checking it up front decodes one second,
+so a track hours long costs no more than the clip.
 """
 
 from __future__ import annotations
@@ -92,17 +93,25 @@ def check_encoder(codec: str) -> None:
                           f"(imageio-ffmpeg's bundled binary has libx264) or set FAPSTREAM_FFMPEG")
 
 
-def check_audio(path: str | os.PathLike) -> float:
-    """Duration in seconds of the first audio stream of ``path``; :class:`RenderError` if ffmpeg cannot read it."""
+# seconds of audio check_audio decodes: enough to prove ffmpeg reads an audio stream, independent of its length
+AUDIO_PROBE_SECONDS = 1.0
+_DURATION = re.compile(r"^\s*Duration:\s*(\d+):(\d\d):(\d\d(?:\.\d+)?)", re.MULTILINE)
+
+
+def check_audio(path: str | os.PathLike) -> float | None:
+    """Prove ffmpeg decodes the first audio stream of ``path`` (its first second only); return the duration the file states, or None."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise RenderError(f"audio {path}: no such file")
-    proc = subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-v", "error", "-i", path, "-map", "0:a:0",
-                           "-f", "s16le", "-ac", "1", "-ar", "8000", "-"], capture_output=True)
+    # input -t: the demuxer stops after the probe, so a 10-hour track costs what a 1-second one does;
+    # the default log level keeps the input summary, whose Duration line is the stated length
+    proc = subprocess.run([ffmpeg_exe(), "-hide_banner", "-nostdin", "-nostats", "-t", f"{AUDIO_PROBE_SECONDS:g}",
+                           "-i", path, "-map", "0:a:0", "-f", "null", "-"], capture_output=True)
+    messages = proc.stderr.decode("utf-8", "replace")
     if proc.returncode != 0:
-        raise RenderError(f"audio {path}: ffmpeg cannot read an audio stream from it: "
-                          f"{_tail(proc.stderr.decode('utf-8', 'replace'))}")
-    return len(proc.stdout) / 2 / 8000.0
+        raise RenderError(f"audio {path}: ffmpeg cannot read an audio stream from it: {_tail(messages)}")
+    m = _DURATION.search(messages)
+    return None if m is None else int(m.group(1)) * 3600 + int(m.group(2)) * 60 + float(m.group(3))
 
 
 def fps_fraction(fps) -> Fraction:
@@ -409,10 +418,12 @@ def finish_video(inputs: list[str], output: str, frames: int, fps: Fraction, aud
             for p in inputs:
                 f.write("file '" + os.path.abspath(p).replace("'", "'\\''") + "'\n")
         args = ["-f", "concat", "-safe", "0", "-i", listing]
-    duration = frames / fps
+    duration = f"{float(frames / fps):.6f}"
     if audio:
-        args += ["-i", audio, "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac", "-b:a", audio_bitrate,
-                 "-af", "apad", "-t", f"{float(duration):.6f}"]
+        # the input -t stops reading the audio at the clip's length (a long track is never decoded whole);
+        # apad then fills a short one and the output -t cuts both streams to exactly frames / fps
+        args += ["-t", duration, "-i", audio, "-map", "0:v:0", "-map", "1:a:0", "-c:v", "copy", "-c:a", "aac",
+                 "-b:a", audio_bitrate, "-af", "apad", "-t", duration]
     else:
         args += ["-map", "0:v:0", "-c", "copy"]
     if container in (".mp4", ".m4v", ".mov"):
