@@ -173,3 +173,32 @@ def test_an_unexpected_exception_is_one_line_with_exit_code_70(tmp_path, monkeyp
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["fapplay: internal error: ZeroDivisionError: a bug / over two lines; run with --verbose for the "
                    "traceback"]
+
+
+def test_a_png_sequence_replaces_its_whole_set_of_frames(tmp_path):
+    import numpy as np
+
+    from fapstream.render.video import PngSequenceWriter
+
+    seq = tmp_path / "f_%04d.png"
+    (tmp_path / "keep.png").write_bytes(b"x")  # not part of the sequence
+    for n in (5, 3):
+        with PngSequenceWriter(str(seq), 25, (16, 16)) as w:
+            for _ in range(n):
+                w.append(np.zeros((16, 16, 3), np.uint8))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f_0000.png", "f_0001.png", "f_0002.png", "keep.png"]
+
+
+def test_a_killed_png_sequence_leaves_a_named_folder_the_next_run_removes(tmp_path):
+    import numpy as np
+
+    from fapstream.render.video import PngSequenceWriter
+
+    dead = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                              text=True).stdout)
+    left = tmp_path / f".f_%04d.part-{dead}-abcdef"
+    left.mkdir()
+    (left / "f_0000.png").write_bytes(b"x")
+    with PngSequenceWriter(str(tmp_path / "f_%04d.png"), 25, (16, 16)) as w:
+        w.append(np.zeros((16, 16, 3), np.uint8))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f_0000.png"]

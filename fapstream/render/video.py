@@ -10,6 +10,7 @@ so a track hours long costs no more than the clip.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import math
@@ -25,7 +26,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from ..util.atomic import atomic_path, check_writable_folder, temp_path_for
+from ..util.atomic import atomic_path, check_writable_folder, remove_leftovers, temp_path_for
 from ..errors import ConfigError, FapstreamError, RenderError
 from .settings import check_size
 
@@ -515,7 +516,10 @@ class PngSequenceWriter(FrameWriter):
             self._pattern % 0
         except (TypeError, ValueError):
             raise ConfigError(f"output {self.path}: PNG pattern must contain exactly one %d or %0Nd") from None
-        self._tmpdir = tempfile.mkdtemp(prefix=".frames.part-", dir=self._folder)
+        # named like every atomic temporary (.NAME.part-PID-XXXX), so the next run removes a killed run's folder
+        remove_leftovers(self.path)
+        stem = os.path.splitext(self._pattern)[0]
+        self._tmpdir = tempfile.mkdtemp(prefix=f".{stem}.part-{os.getpid()}-", dir=self._folder)
 
     def name(self, index: int) -> str:
         """File name of frame ``index`` (0-based within this clip)."""
@@ -544,9 +548,14 @@ class PngSequenceWriter(FrameWriter):
         try:
             if self.frames == 0:
                 raise RenderError(f"{self.path}: no frames were written")
-            for i in range(self.frames):
-                n = self.name(i)
+            written = {self.name(i) for i in range(self.frames)}
+            for n in written:
                 os.replace(os.path.join(self._tmpdir, n), os.path.join(self._folder, n))
+            # the sequence is the whole set: frames an earlier, longer render left are not part of it
+            for n in os.listdir(self._folder):
+                if n not in written and _pattern_regex(self._pattern).fullmatch(n):
+                    with contextlib.suppress(OSError):
+                        os.remove(os.path.join(self._folder, n))
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
 
@@ -554,6 +563,12 @@ class PngSequenceWriter(FrameWriter):
         """Remove the temporary folder and its frames."""
         self._closed = True
         shutil.rmtree(self._tmpdir, ignore_errors=True)
+
+
+def _pattern_regex(pattern: str) -> "re.Pattern":
+    """The file names a printf pattern such as ``f_%04d.png`` produces, as a regular expression."""
+    m = _PATTERN.search(pattern)
+    return re.compile(re.escape(pattern[: m.start()]) + r"\d+" + re.escape(pattern[m.end():]))
 
 
 WRITERS = {"video": VideoWriter, "gif": GifWriter, "png-sequence": PngSequenceWriter, "png": PngWriter}
