@@ -141,7 +141,7 @@ def test_a_kill_during_the_solve_leaves_no_run_folder_behind(tmp_path, sig):
     ("--camera", "yaw=.nan", "--camera: camera.yaw: expected a number"),
     ("--camera", "pitch=120", "--camera: camera.pitch: expected -89..89"),
     ("--workers", "100000", "--workers: expected a whole number in 1..64"),
-    ("--seed", "-1", "--seed: expected a whole number in 0.."),
+    ("--seed", "-1", "--seed: expected a whole number >= 0"),
     ("--crf", "99", "--crf: expected a whole number in 0..51"),
 ])
 def test_out_of_range_numbers_give_one_line_naming_the_flag(tmp_path, flag, value, expect, capsys):

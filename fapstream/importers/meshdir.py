@@ -42,7 +42,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ..errors import BankError
 from ..mpeg4.fapu import REQUIRED_FPS
@@ -59,21 +58,14 @@ _SECTIONS = {"fp", "neutral", "name", "units", "ignore", "parts", "eyes", "pivot
 
 
 def _load_yaml(path: Path):
-    """Parse the FP-map YAML; keys keep their line numbers where fapstream.util.yamlio is available."""
+    """Parse the FP-map YAML with the project's bounded reader (size, aliases, UTF-8); keys keep their lines."""
+    from ..errors import ConfigError
+    from ..util.yamlio import load_yaml, read_text
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise BankError(f"{path}: cannot read the FP map ({getattr(e, 'strerror', None) or e})") from None
-    try:
-        from ..util.yamlio import load_yaml
-    except ImportError:  # pragma: no cover - yamlio ships with the package; plain YAML still works
-        load_yaml = None
-    try:
-        if load_yaml is not None:
-            return load_yaml(path, text=text)
-        return yaml.safe_load(text)
-    except Exception as e:  # ConfigError from yamlio, or yaml.YAMLError
-        raise BankError(str(e) if str(path) in str(e) else f"{path}: invalid YAML ({e})") from None
+        return load_yaml(path, text=read_text(str(path)))
+    except ConfigError as e:
+        raise BankError(str(e) if str(path) in str(e) else f"{path}: {e}") from None
 
 
 def _where(path: Path, container, key) -> str:

@@ -39,9 +39,10 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Callable
 
 from ..util.atomic import atomic_path
-from .config import Batch, Job, load_batch
+from .config import Batch, Job, check_paths, load_batch
 from ..errors import ConfigError, FapstreamError
 from ..util.jsonio import file_sha256, write_json
+from ..util.text import shorten
 from .options import RESUME_IGNORES, PlayOptions
 from .provenance import manifest_path_for, versions
 
@@ -129,7 +130,7 @@ def job_input_files(job: Job) -> list[str]:
 
 
 def _same_file(recorded: dict | None, path: str) -> bool:
-    if not recorded or not os.path.isfile(path):
+    if not isinstance(recorded, dict) or not os.path.isfile(path):
         return False
     st = os.stat(path)
     if st.st_size != recorded.get("size"):
@@ -144,27 +145,115 @@ def options_record(opts: PlayOptions) -> dict:
     return opts.record(lambda o: o.output)
 
 
-def _outputs_exist(job: Job, manifest: dict) -> bool:
+def _mapping(value) -> dict:
+    return value if isinstance(value, dict) else {}  # a hand-edited manifest: the job then just runs again
+
+
+def _recorded_frames(manifest: dict) -> int | None:
+    n = manifest.get("frames")
+    return n if isinstance(n, int) and not isinstance(n, bool) and n > 0 else None
+
+
+def _has_sequence(job: Job) -> bool:
+    from ..render.video import output_kind
+
+    meshes = job.options.export_meshes
+    return bool(job.output and output_kind(job.output) == "png-sequence") or bool(meshes and "%" in meshes)
+
+
+def _output_files(job: Job, n: int):
+    """(kind, path) of every file the job's outputs consist of, for ``n`` frames (lazily: ``n`` comes from a file)."""
     from ..render.video import output_kind
 
     if job.output:
-        if output_kind(job.output) == "png-sequence":
-            n = int(manifest.get("frames") or 0)
+        kind = output_kind(job.output)
+        if kind == "png-sequence":
             folder, pattern = os.path.split(job.output)
-            if n <= 0 or not all(os.path.isfile(os.path.join(folder, pattern % i)) for i in range(n)):
-                return False
-        elif not os.path.isfile(job.output):
-            return False
-    if job.options.export_meshes:
-        target = job.options.export_meshes
-        first = target % 0 if "%" in target else target
-        if not os.path.isfile(first):
-            return False
-    return True
+            yield from (("png-frame", os.path.join(folder, pattern % i)) for i in range(n))
+        else:
+            yield kind, job.output
+    target = job.options.export_meshes
+    if target:
+        if "%" in target:
+            yield from (("obj-frame", target % i) for i in range(n))
+        else:
+            yield "npz", target
+
+
+def _outputs_exist(job: Job, manifest: dict) -> bool:
+    n = _recorded_frames(manifest)
+    if n is None and _has_sequence(job):
+        return False
+    return all(os.path.isfile(path) for _, path in _output_files(job, n or 0))
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the empty IEND chunk every complete PNG ends with
+
+
+def output_problem(job: Job, manifest: dict) -> str | None:
+    """None if every output of ``job`` is readable and holds the manifest's frames, else what is wrong with it."""
+    # a 0-byte, truncated or unreadable output is rendered again, never skipped
+    n = _recorded_frames(manifest)
+    if n is None:
+        return "manifest records no frame count"
+    for kind, path in _output_files(job, n):
+        problem = _file_problem(kind, path, n)
+        if problem is not None:
+            return f"output {_show_path(path)} {problem}"
+    return None
+
+
+def _file_problem(kind: str, path: str, frames: int) -> str | None:
+    try:
+        size = os.path.getsize(path)
+    except OSError:
+        return "is missing"
+    if size == 0:
+        return "is empty"
+    try:
+        if kind in ("video", "gif"):
+            from ..render.video import probe_media
+
+            got = probe_media(path).frames
+        elif kind == "png":
+            from PIL import Image
+
+            with Image.open(path) as im:
+                im.load()  # decodes every row: a truncated file fails here
+            got = 1
+        elif kind == "png-frame":
+            with open(path, "rb") as fh:
+                head = fh.read(len(_PNG_SIGNATURE))
+                fh.seek(max(0, size - len(_PNG_END)))
+                tail = fh.read()
+            if head != _PNG_SIGNATURE or tail != _PNG_END:
+                return "is not a complete PNG"
+            return None
+        elif kind == "npz":
+            got = _npz_frames(path)
+        else:  # an OBJ frame: text whose every line ends in a newline, so a file cut mid-line shows it
+            with open(path, "rb") as fh:
+                fh.seek(size - 1)
+                return None if fh.read(1) == b"\n" else "is cut off (no newline at its end)"
+    except Exception as e:  # whatever a damaged file makes a reader raise, the answer is the same: render again
+        return f"is unreadable ({shorten(f'{type(e).__name__}: {_one_line(e)}', 160)})"
+    if got != frames:
+        return f"holds {got} of the {frames} frames the manifest records"
+    return None
+
+
+def _npz_frames(path: str) -> int:
+    """Frames in an exported .npz (the first axis of positions), from the checked headers: no data is read."""
+    from ..util.npzio import Npz
+
+    # the headers are checked against the members' real sizes, so a cut-off member shows here too
+    with Npz(path, "mesh export", streamed=("positions",)) as z:
+        return int(z.member("positions").shape[0])
 
 
 def resume_reason(job: Job, now_versions: dict) -> str | None:
-    """None if the job's output and manifest match its config (so --resume may skip it), else why it must run."""
+    """None if the job's complete output and manifest match its config (--resume may skip it), else why it runs."""
     target = job.output or job.options.export_meshes
     mpath = manifest_path_for(target)
     try:
@@ -174,11 +263,13 @@ def resume_reason(job: Job, now_versions: dict) -> str | None:
         return "no manifest"
     except (OSError, ValueError) as e:
         return f"unreadable manifest ({e})"
+    if not isinstance(manifest, dict):
+        return "unreadable manifest (not a JSON object)"
     if not _outputs_exist(job, manifest):
         return "output missing"
     if manifest.get("input") != os.path.abspath(job.input):
         return "input changed"
-    old = dict(manifest.get("options") or {})
+    old = dict(_mapping(manifest.get("options")))
     for k in RESUME_IGNORES:
         old.pop(k, None)
     new = options_record(job.options)
@@ -187,11 +278,12 @@ def resume_reason(job: Job, now_versions: dict) -> str | None:
         return f"options changed ({', '.join(changed)})"
     if manifest.get("versions") != now_versions:
         return "library versions changed"
-    recorded = (manifest.get("batch") or {}).get("inputs") or {}
+    recorded = _mapping(_mapping(manifest.get("batch")).get("inputs"))
     for path in job_input_files(job):
         if not _same_file(recorded.get(path), path):
             return f"{os.path.basename(path)} changed"
-    return None
+    # last: it reads the outputs (a video is decoded to count its frames)
+    return output_problem(job, manifest)
 
 
 # ------------------------------------------------------------------------------------------ the job itself
@@ -564,6 +656,7 @@ def run_batch(batch: Batch | str, executor: str = "local", jobs: int | None = No
     if scheduler and executor != "dask":
         raise ConfigError("--scheduler needs --executor dask")
     batch = prepare(batch, overrides)
+    check_paths(batch)  # again: overrides, or a Batch made in Python, may point outputs anywhere
     validate_golden(batch, update_goldens)
     t0 = time.perf_counter()
     started = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")

@@ -8,6 +8,12 @@ any override, and optionally ``name`` and ``golden`` (a folder of reference fram
 paths are relative to the YAML file's folder. Every problem (unknown key, wrong type, missing file)
 is reported before anything is rendered, with the YAML path and line: ``jobs.yaml:12: jobs[3].size:
 expected WxH with multiples of 16, got 641x480``.
+
+Limits (besides the YAML reader's own, :mod:`fapstream.util.yamlio`): at most :data:`MAX_JOBS` jobs in
+a batch file, and values in messages are cut to about 80 characters (:mod:`fapstream.util.text`).
+Before anything runs, :func:`check_paths` refuses a batch in which a job would write over a file that
+a job reads (its input, audio, bank or recipes file, or a file inside its rig folder) or that another
+job writes, comparing real paths (symlinks resolved).
 """
 
 from __future__ import annotations
@@ -18,10 +24,16 @@ from dataclasses import dataclass, field, replace
 
 from ..bank.sources import BankSpec
 from ..errors import ConfigError
+from ..render.video import output_kind
+from ..util.text import short_repr, shorten
 from ..util.yamlio import line_of, load_yaml
 from .options import OPTIONS, PlayOptions, parse_text
+from .provenance import manifest_path_for
 
 JOB_ONLY = ("input", "output", "name", "golden", "golden_frames", "tolerance")
+MAX_JOBS = 10_000  # per batch file: the checks are linear, but a batch this long is better split
+PATH_CHARS = 240  # how much of a path a message shows
+MESSAGE_CHARS = 400  # a message from a parser is cut there: it must stay one readable line
 
 
 class _Where:
@@ -34,7 +46,12 @@ class _Where:
         """A ConfigError naming the file, line and YAML path."""
         line = line_of(self.container, self.key)
         loc = f"{self.path}:{line}" if line else self.path
-        return ConfigError(f"{loc}: {self.prefix}: {message}")
+        # parsers put the value they got in the message: a huge one must not make a huge line
+        return ConfigError(f"{loc}: {self.prefix}: {shorten(_one_line(message), MESSAGE_CHARS)}")
+
+
+def _one_line(text: str) -> str:
+    return text if "\n" not in text else " / ".join(p.strip() for p in text.splitlines() if p.strip())
 
 
 TOLERANCE_KEYS = {"pixel": (int, 0, 255), "fraction": (float, 0.0, 1.0), "mean": (float, 0.0, 255.0)}
@@ -47,16 +64,17 @@ def parse_tolerance(value, where=None) -> dict:
         for part in value.split(","):
             k, sep, v = part.partition("=")
             if not sep:
-                raise _err(where, f"expected KEY=VALUE pairs such as pixel=8,fraction=0.002,mean=1, got {value!r}")
+                raise _err(where, "expected KEY=VALUE pairs such as pixel=8,fraction=0.002,mean=1, "
+                                  f"got {short_repr(value)}")
             items[k.strip()] = v.strip()
     elif isinstance(value, dict):
         items = dict(value)
     else:
-        raise _err(where, f"expected a mapping with pixel, fraction, mean, got {value!r}")
+        raise _err(where, f"expected a mapping with pixel, fraction, mean, got {short_repr(value)}")
     out = {}
     for k, v in items.items():
         if k not in TOLERANCE_KEYS:
-            raise _err(where, f"unknown tolerance key {k!r} (expected pixel, fraction, mean)")
+            raise _err(where, f"unknown tolerance key {short_repr(k)} (expected pixel, fraction, mean)")
         kind, lo, hi = TOLERANCE_KEYS[k]
         try:
             if isinstance(v, bool):
@@ -65,9 +83,9 @@ def parse_tolerance(value, where=None) -> dict:
             if kind is int and not x.is_integer():
                 raise ValueError
         except (TypeError, ValueError):
-            raise _err(where, f"tolerance {k}: expected a number, got {v!r}") from None
+            raise _err(where, f"tolerance {k}: expected a number, got {short_repr(v)}") from None
         if not lo <= x <= hi:
-            raise _err(where, f"tolerance {k}: expected {lo}..{hi}, got {v!r}")
+            raise _err(where, f"tolerance {k}: expected {lo}..{hi}, got {short_repr(v)}")
         out[k] = kind(x)
     return out
 
@@ -87,7 +105,7 @@ def apply_mapping(opts: PlayOptions, doc: dict, path: str, prefix: str, base: st
     changes = {}
     extra = {}
     for key, value in doc.items():
-        where = _Where(path, doc, key, f"{prefix}{key}" if prefix else str(key))
+        where = _Where(path, doc, key, f"{prefix}{shorten(key)}")
         if key in allowed_extra:
             extra[key] = value
             continue
@@ -99,13 +117,13 @@ def apply_mapping(opts: PlayOptions, doc: dict, path: str, prefix: str, base: st
         if opt.path == "input" and v is not None:
             v = _resolve(v, base)
             if not os.path.isfile(v):
-                raise where.error(f"no such file {v}")
+                raise where.error(f"no such file {shorten(v, PATH_CHARS)}")
         elif opt.path == "output" and v is not None:
             v = _resolve(v, base)
         elif opt.path == "bank":
             spec = BankSpec.parse(v).resolved(base)
             if spec.kind == "file" and not os.path.isfile(spec.path):
-                raise where.error(f"no such bank file {spec.path}")
+                raise where.error(f"no such bank file {shorten(spec.path, PATH_CHARS)}")
             v = str(spec)
         fname = key
         changes[fname] = v
@@ -139,6 +157,11 @@ class Job:
     golden_frames: list[int] | None = None
     tolerance: dict = field(default_factory=dict)
     line: int = 0
+    key_lines: dict = field(default_factory=dict)  # key -> line where the job's value was written (or its default)
+
+    def line_of(self, key: str) -> int:
+        """The line of the job's ``key`` (in the job, else in ``defaults:``), or the job's own line."""
+        return self.key_lines.get(key) or self.line
 
 
 @dataclass
@@ -151,25 +174,31 @@ class Batch:
 
 
 def load_batch(path: str, base_options: PlayOptions | None = None) -> Batch:
-    """Parse and check a batch file completely (files exist, values valid) before anything runs."""
+    """Parse and check a whole batch file (files exist, values valid, no job overwriting files) before anything runs."""
     doc = load_yaml(path)
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}:1: expected a mapping with defaults: and jobs:")
     unknown = set(doc) - {"defaults", "jobs"}
     if unknown:
         k = sorted(unknown, key=str)[0]
-        raise ConfigError(f"{path}:{line_of(doc, k)}: {k}: unknown key (expected defaults, jobs)")
+        raise ConfigError(f"{path}:{line_of(doc, k)}: {shorten(k)}: unknown key (expected defaults, jobs)")
     base = os.path.dirname(os.path.abspath(path))
     defaults = base_options or PlayOptions()
-    if doc.get("defaults") is not None:
-        if not isinstance(doc["defaults"], dict):
+    defaults_doc = doc.get("defaults")
+    if defaults_doc is not None:
+        if not isinstance(defaults_doc, dict):
             raise ConfigError(f"{path}:{line_of(doc, 'defaults')}: defaults: expected a mapping of play options")
-        defaults, _ = apply_mapping(defaults, doc["defaults"], path, "defaults.", base)
+        defaults, _ = apply_mapping(defaults, defaults_doc, path, "defaults.", base)
+    else:
+        defaults_doc = {}
     jobs_doc = doc.get("jobs")
     if not isinstance(jobs_doc, list) or not jobs_doc:
         raise ConfigError(f"{path}:{line_of(doc, 'jobs') or 1}: jobs: expected a non-empty list of jobs")
+    if len(jobs_doc) > MAX_JOBS:
+        raise ConfigError(f"{path}:{line_of(jobs_doc, MAX_JOBS)}: jobs[{MAX_JOBS}]: expected at most {MAX_JOBS:,} "
+                          f"jobs in one batch file, got {len(jobs_doc):,} (split it into several files)")
     jobs = []
-    names = set()
+    names: dict[str, int] = {}
     for i, jd in enumerate(jobs_doc):
         prefix = f"jobs[{i}]"
         if not isinstance(jd, dict):
@@ -179,36 +208,239 @@ def load_batch(path: str, base_options: PlayOptions | None = None) -> Batch:
             raise ConfigError(f"{path}:{jd.line}: {prefix}: missing input (a .fap file)")
         src = _resolve(parse_text(extra["input"], _Where(path, jd, "input", prefix + ".input")), base)
         if not os.path.isfile(src):
-            raise _Where(path, jd, "input", prefix + ".input").error(f"no such file {src}")
+            raise _Where(path, jd, "input", prefix + ".input").error(f"no such file {shorten(src, PATH_CHARS)}")
         out = extra.get("output")
         if out is None and opts.video:
             raise ConfigError(f"{path}:{jd.line}: {prefix}: missing output (or set video: false with export_meshes)")
         out = None if out is None else _resolve(parse_text(out, _Where(path, jd, "output", prefix + ".output")), base)
-        stem = os.path.splitext(os.path.basename(out or src))[0]
-        name = str(extra.get("name") or re.sub(r"[_.-]?%0?\d*d", "", stem) or stem)
+        _check_kinds(out, opts.export_meshes, path, jd, defaults_doc, prefix)
+        name = _job_name(extra.get("name"), out or src, _Where(path, jd, "name", prefix + ".name"))
         if name in names:
-            raise _Where(path, jd, "name", prefix + ".name").error(f"duplicate job name {name!r}")
-        names.add(name)
+            raise _Where(path, jd, "name", prefix + ".name").error(
+                f"duplicate job name {short_repr(name)} (jobs[{names[name]}] has it)")
+        names[name] = i
         golden = extra.get("golden")
         if golden is not None:
             golden = _resolve(parse_text(golden, _Where(path, jd, "golden", prefix + ".golden")), base)
         gframes = extra.get("golden_frames")
         if gframes is not None:
             w = _Where(path, jd, "golden_frames", prefix + ".golden_frames")
-            if not isinstance(gframes, list) or not all(isinstance(x, int) and x >= 0 for x in gframes):
-                raise w.error(f"expected a list of frame numbers, got {gframes!r}")
+            if not isinstance(gframes, list) or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0
+                                                        for x in gframes):
+                raise w.error(f"expected a list of frame numbers, got {short_repr(gframes)}")
         tol = extra.get("tolerance")
         tol = {} if tol is None else parse_tolerance(tol, _Where(path, jd, "tolerance", prefix + ".tolerance"))
         try:
             opts.check()
         except ConfigError as e:
-            raise ConfigError(f"{path}:{jd.line}: {prefix}: {e}") from None
-        jobs.append(Job(i, name, src, out, opts, golden, gframes, dict(tol), jd.line))
-    outs = [j.output for j in jobs if j.output]
-    dup = {o for o in outs if outs.count(o) > 1}
-    if dup:
-        raise ConfigError(f"{path}: jobs write the same output {sorted(dup)[0]}")
-    return Batch(path, defaults, jobs)
+            raise ConfigError(f"{path}:{jd.line}: {prefix}: {shorten(str(e), MESSAGE_CHARS)}") from None
+        lines = {k: jd.line_of(k) if k in jd else line_of(defaults_doc, k) if k in defaults_doc else None
+                 for k in _PATH_KEYS}
+        jobs.append(Job(i, name, src, out, opts, golden, gframes, dict(tol), jd.line,
+                        {k: v for k, v in lines.items() if v}))
+    batch = Batch(path, defaults, jobs)
+    check_paths(batch)
+    return batch
+
+
+def _check_kinds(output: str | None, meshes: str | None, path: str, jd, defaults_doc, prefix: str) -> None:
+    """The output's and the mesh export's kinds (from their names), checked now rather than when the job runs."""
+    from .export import check_mesh_target
+
+    for key, value, check in (("output", output, output_kind), ("export_meshes", meshes, check_mesh_target)):
+        if value is None:
+            continue
+        try:
+            check(value)
+        except ConfigError as e:
+            doc = jd if key in jd else defaults_doc
+            where = _Where(path, doc, key, (prefix if doc is jd else "defaults") + "." + key)
+            raise where.error(str(e)) from None
+
+
+def _job_name(value, target: str, where: _Where) -> str:
+    if value is None or value == "":
+        stem = os.path.splitext(os.path.basename(target))[0]
+        return re.sub(r"[_.-]?%0?\d*d", "", stem) or stem
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise where.error(f"expected a text name, got {short_repr(value)}")
+    return str(value)
+
+
+# ------------------------------------------------------------------------------------- path safety
+
+_PATH_KEYS = ("input", "output", "audio", "bank", "export_meshes")
+_FIELD = re.compile(r"%0?\d*d")  # a frame-number field, as the PNG and OBJ writers take it
+_DIGITS = re.compile(r"\d+")
+_MAX_FIELD_DIGITS = 19  # a frame number has no more digits than an int64
+
+
+@dataclass(frozen=True)
+class _Use:
+    """One file a job reads or writes: which job, through which key, in which role, and its real path."""
+
+    job: Job
+    key: str  # the job's YAML key (input, audio, bank, output, export_meshes)
+    role: str  # what the file is to that job: "input", "bank file", "output", "manifest", ...
+    path: str  # as the job names it
+    real: str = ""
+    pattern: bool = False  # a frame pattern (f_%04d.png, m_%04d.obj): the files it names are written, not it
+
+    def name(self) -> str:
+        """``jobs[3] (name)``."""
+        return f"jobs[{self.job.index}] ({shorten(self.job.name)})"
+
+
+class _RealPaths:
+    """os.path.realpath with the folders cached (jobs share folders; a realpath costs a system call per component)."""
+
+    def __init__(self):
+        self.folders: dict[str, str] = {}
+
+    def __call__(self, path: str) -> str:
+        """The real path of ``path`` (symlinks resolved, made absolute, case-folded where the system folds case)."""
+        folder, name = os.path.split(os.path.abspath(path))
+        real = self.folders.get(folder)
+        if real is None:
+            real = self.folders[folder] = os.path.normcase(os.path.realpath(folder))
+        full = os.path.join(real, name)
+        return os.path.normcase(os.path.realpath(full)) if os.path.islink(full) else full
+
+
+def _split_field(real: str) -> tuple[tuple[str, str, str], str] | None:
+    """((folder, prefix, suffix), field) of a frame pattern such as ``/out/f_%04d.png``; None for a plain path."""
+    folder, name = os.path.split(real)
+    if name.count("%") != 1:
+        return None
+    m = _FIELD.search(name)
+    if m is None:
+        return None
+    return (folder, name[:m.start()], name[m.end():]), m.group(0)
+
+
+def _field_splits(real: str):
+    """Every ((folder, prefix, suffix), number) under which a plain path could be a frame of some pattern."""
+    folder, name = os.path.split(real)
+    for run in _DIGITS.finditer(name):
+        a, b = run.span()
+        for s in range(a, b):
+            for e in range(s + 1, min(b, s + _MAX_FIELD_DIGITS) + 1):
+                yield (folder, name[:s], name[e:]), name[s:e]
+
+
+def _job_files(job: Job, real: _RealPaths) -> tuple[list[_Use], list[_Use], list[_Use]]:
+    """What a job reads (files), reads as whole trees (rig folders) and writes (outputs and the manifest)."""
+    opts = job.options
+    reads = [_Use(job, "input", "input", job.input)]
+    trees = []
+    if opts.audio:
+        reads.append(_Use(job, "audio", "audio file", opts.audio))
+    spec = BankSpec.parse(opts.bank)
+    if spec.kind == "file":
+        reads.append(_Use(job, "bank", "bank file", spec.path))
+    else:
+        reads += [_Use(job, "bank", "recipes file", f) for f in spec.files()]
+        kind, _, rig_path = spec.rig.partition(":")
+        if rig_path:
+            trees.append(_Use(job, "bank", f"{kind}: rig", rig_path))
+    writes = []
+    if job.output:
+        writes.append(_Use(job, "output", "output", job.output, pattern=output_kind(job.output) == "png-sequence"))
+    if opts.export_meshes:
+        target = opts.export_meshes
+        writes.append(_Use(job, "export_meshes", "exported meshes", target,
+                           pattern=target.endswith(".obj") and "%" in target))
+    target = job.output or opts.export_meshes
+    if target:
+        writes.append(_Use(job, "output" if job.output else "export_meshes", "manifest", manifest_path_for(target)))
+    return tuple([replace(u, real=real(u.path)) for u in uses] for uses in (reads, trees, writes))
+
+
+def check_paths(batch: Batch) -> None:
+    """Refuse a job writing what any job reads or another job writes (real paths compared); linear in the jobs."""
+    real = _RealPaths()
+    files = [_job_files(job, real) for job in batch.jobs]
+    reads: dict[str, _Use] = {}  # real path -> the first job reading it
+    trees: dict[str, _Use] = {}  # real rig folder (or file) -> the first job reading it
+    patterns: dict[tuple, tuple[str, _Use]] = {}  # (folder, prefix, suffix) -> (field, the job writing the frames)
+    for job_reads, job_trees, job_writes in files:
+        for use in job_reads:
+            reads.setdefault(use.real, use)
+        for use in job_trees:
+            trees.setdefault(use.real, use)
+        for use in job_writes:
+            split = _split_field(use.real) if use.pattern else None
+            if split is None:
+                continue
+            found = patterns.get(split[0])
+            if found is not None:  # the same name around the frame number: frames would coincide
+                raise _clash(batch, use, found[1], use.real, reading=False)
+            patterns[split[0]] = (split[1], use)
+    folders = {key[0] for key in patterns}  # only paths in these folders can be frames of a pattern
+    for use in reads.values():
+        frame_of = _pattern_of(use.real, patterns, folders)
+        if frame_of is not None:
+            raise _clash(batch, frame_of, use, use.real, reading=True)
+    writes: dict[str, _Use] = {}
+    for _, _, job_writes in files:
+        for use in job_writes:
+            _inside_tree(batch, use, trees)
+            if use.pattern and _split_field(use.real) is not None:
+                continue  # a pattern: checked against the other patterns and the reads above, the writes below
+            other = reads.get(use.real)
+            if other is not None:
+                raise _clash(batch, use, other, use.real, reading=True)
+            other = writes.get(use.real) or _pattern_of(use.real, patterns, folders)
+            if other is not None:
+                raise _clash(batch, use, other, use.real, reading=False)
+            writes[use.real] = use
+
+
+def _pattern_of(real: str, patterns: dict, folders: set) -> _Use | None:
+    """The job whose frame pattern writes the plain path ``real``, if any."""
+    if os.path.dirname(real) not in folders:
+        return None
+    name = os.path.basename(real)
+    for key, number in _field_splits(real):
+        found = patterns.get(key)
+        if found is not None and key[1] + found[0] % int(number) + key[2] == name:
+            return found[1]
+    return None
+
+
+def _inside_tree(batch: Batch, use: _Use, trees: dict) -> None:
+    if not trees:
+        return
+    at = use.real
+    while True:
+        other = trees.get(at)
+        if other is not None:
+            raise _clash(batch, use, other, use.real, reading=True)
+        up = os.path.dirname(at)
+        if up == at:
+            return
+        at = up
+
+
+def _clash(batch: Batch, use: _Use, other: _Use, real: str, reading: bool) -> ConfigError:
+    """The error for ``use`` writing ``real``, which ``other`` reads (``reading``) or writes too."""
+    tree = other.role.endswith(" rig") and other.real != real
+    shown = shorten(use.path if tree else real, PATH_CHARS)
+    if not tree and os.path.normcase(os.path.abspath(use.path)) != real:  # a symlink, or a frame of a pattern
+        shown += f" (written as {shorten(use.path, PATH_CHARS)})"
+    owner = "its own" if other.job is use.job else "the"
+    whose = "" if other.job is use.job else f" of {other.name()}"
+    there = "" if other.path == use.path else f", named {shorten(other.path, PATH_CHARS)}"
+    if tree:
+        what = f"writes {shown} inside {owner} {other.role} folder{whose}"
+    elif use.role == "manifest":
+        what = f"its manifest {shown} would overwrite {owner} {other.role}{whose}"
+    else:
+        what = f"would overwrite {shown}, {owner} {other.role}{whose}"
+    expected = ("expected outputs apart from every file a job reads" if reading
+                else "expected every output to be written by one job")
+    return ConfigError(f"{batch.path}:{use.job.line_of(use.key)}: {use.name()}.{use.key}: {what} "
+                       f"({other.key} at line {other.job.line_of(other.key)}{there}); {expected}")
 
 
 def option_fields() -> list[str]:

@@ -29,6 +29,7 @@ from ..mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
 from ..render.gl import CHOICES as GL_CHOICES
 from ..render.settings import MSAA_CHOICES, SIZE_MULTIPLE
 from ..render.video import PRESETS as X264_PRESETS
+from ..util.text import short_repr
 
 __all__ = [
     "OPTIONS", "PIXEL_OPTIONS", "RESUME_IGNORES", "FlagWhere", "Option", "PlayOptions", "Where", "add_flags",
@@ -42,7 +43,6 @@ CAMERA_KEYS = {"yaw": "yaw_deg", "pitch": "pitch_deg", "distance": "distance", "
 MAX_SIDE = 8192  # pixels per side of a picture
 MIN_FPS, MAX_FPS = FPS_RANGE  # output frames per second: what a .fap header may say too
 MAX_WORKERS = 64  # render processes
-MAX_SEED = 2**63 - 1
 CAMERA_RANGES = {"yaw_deg": (-360.0, 360.0), "pitch_deg": (-89.0, 89.0), "fov_deg": (1.0, 150.0),
                  "distance": (1e-6, 1e9)}
 
@@ -81,7 +81,7 @@ def _number(kind, lo=None, hi=None):
             ok = float(value).is_integer()
         if not ok or (lo is not None and value < lo) or (hi is not None and value > hi):
             rng = f" in {lo}..{hi}" if lo is not None and hi is not None else f" >= {lo}" if lo is not None else ""
-            raise where.error(f"expected {'a whole number' if kind is int else 'a number'}{rng}, got {value!r}")
+            raise where.error(f"expected {'a whole number' if kind is int else 'a number'}{rng}, got {short_repr(value)}")
         return kind(value)
     return parse
 
@@ -89,21 +89,21 @@ def _number(kind, lo=None, hi=None):
 def _choice(options):
     def parse(value, where):
         if value not in options:
-            raise where.error(f"expected one of {', '.join(map(str, options))}, got {value!r}")
+            raise where.error(f"expected one of {', '.join(map(str, options))}, got {short_repr(value)}")
         return value
     return parse
 
 
 def _bool(value, where):
     if not isinstance(value, bool):
-        raise where.error(f"expected true or false, got {value!r}")
+        raise where.error(f"expected true or false, got {short_repr(value)}")
     return value
 
 
 def parse_text(value, where):
     """A non-empty text value."""
     if not isinstance(value, str) or not value:
-        raise where.error(f"expected a text value, got {value!r}")
+        raise where.error(f"expected a text value, got {short_repr(value)}")
     return value
 
 
@@ -115,7 +115,7 @@ def _optional(parse):
 
 def _mapping(value, where):
     if not isinstance(value, dict):
-        raise where.error(f"expected a mapping, got {value!r}")
+        raise where.error(f"expected a mapping, got {short_repr(value)}")
     return dict(value)
 
 
@@ -154,7 +154,7 @@ def parse_size(value, where=None) -> tuple[int, int]:
         else:
             w, h = (int(x) for x in value)
     except (TypeError, ValueError, OverflowError):
-        raise _err(where, f"expected WxH such as 640x480, got {value!r}") from None
+        raise _err(where, f"expected WxH such as 640x480, got {short_repr(value)}") from None
     if w <= 0 or h <= 0 or w % SIZE_MULTIPLE or h % SIZE_MULTIPLE:
         raise _err(where, f"expected WxH with multiples of {SIZE_MULTIPLE}, got {w}x{h}")
     if w > MAX_SIDE or h > MAX_SIDE:
@@ -173,7 +173,7 @@ def parse_frames(value, where=None) -> tuple[int | None, int | None]:
         a, b = value
         return (None if a is None else int(a), None if b is None else int(b))
     except (TypeError, ValueError, OverflowError):
-        raise _err(where, f"expected START:END frame numbers such as 0:100, got {value!r}") from None
+        raise _err(where, f"expected START:END frame numbers such as 0:100, got {short_repr(value)}") from None
 
 
 def parse_background(value, where=None) -> tuple[float, float, float]:
@@ -190,23 +190,23 @@ def parse_background(value, where=None) -> tuple[float, float, float]:
             raise ValueError
         return rgb
     except (TypeError, ValueError):
-        raise _err(where, f"expected \"#rrggbb\" or [r, g, b] in 0..1, got {value!r}") from None
+        raise _err(where, f"expected \"#rrggbb\" or [r, g, b] in 0..1, got {short_repr(value)}") from None
 
 
 def parse_camera(value, where=None) -> dict:
     """``{yaw: 30, pitch: 5, distance: 60, fov: 25}`` -> renderer camera settings (``yaw_deg``, ...)."""
     if not isinstance(value, dict):
-        raise _err(where, f"expected a mapping with yaw, pitch, distance, fov, got {value!r}")
+        raise _err(where, f"expected a mapping with yaw, pitch, distance, fov, got {short_repr(value)}")
     known = {**CAMERA_KEYS, **{v: v for v in CAMERA_KEYS.values()}}  # the settings' own names pass through
     out = {}
     for k, v in value.items():
         if k not in known:
-            raise _err(where, f"unknown camera key {k!r} (expected yaw, pitch, distance, fov)")
+            raise _err(where, f"unknown camera key {short_repr(k)} (expected yaw, pitch, distance, fov)")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise _err(where, f"camera.{k}: expected a number, got {v!r}")
+            raise _err(where, f"camera.{k}: expected a number, got {short_repr(v)}")
         lo, hi = CAMERA_RANGES[known[k]]
         if not lo <= v <= hi:
-            raise _err(where, f"camera.{k}: expected {lo:g}..{hi:g}, got {v!r}")
+            raise _err(where, f"camera.{k}: expected {lo:g}..{hi:g}, got {short_repr(v)}")
         out[known[k]] = float(v)
     return out
 
@@ -236,7 +236,7 @@ def key_values(text: str | list[str], flag: str = "") -> dict:
         for part in item.split(","):
             k, sep, v = part.partition("=")
             if not sep or not k.strip():
-                raise ConfigError(f"{flag}: expected KEY=VALUE, got {part!r}")
+                raise ConfigError(f"{flag}: expected KEY=VALUE, got {short_repr(part)}")
             out[k.strip()] = yaml_scalar(v.strip())
     return out
 
@@ -306,7 +306,7 @@ class PlayOptions:
                                   action="merge", text=key_values,
                                   help="a solver option, e.g. generations=150 or regions=on (repeatable)",
                                   doc="mapping passed to the solver")
-    seed: int = option(0, _number(int, 0, MAX_SEED), group=FACE, pixels=True, metavar="N",
+    seed: int = option(0, _number(int, 0), group=FACE, pixels=True, metavar="N",
                        help="random seed; fixes every random choice [0]", doc="integer")
     masked: str = option(DEFAULT_MASKED, _choice(MASKED_POLICIES), group=FACE, pixels=True, text=str,
                          help=f"what a FAP masked off in a frame means: {', '.join(MASKED_POLICIES)} [zero]",

@@ -167,6 +167,7 @@ class Solver(ABC):
 
 
 SOLVERS: dict[str, type[Solver]] = {}
+SOLVER_MODULES = ("ga", "ga_paper", "lsq", "rbf")
 
 
 def register(cls: type[Solver]) -> type[Solver]:
@@ -179,7 +180,7 @@ def solver_names() -> list[str]:
     """Names of every solver (importing their modules registers them)."""
     import importlib
 
-    for module in ("ga", "ga_paper", "lsq", "rbf"):  # importing a solver's module registers it
+    for module in SOLVER_MODULES:  # importing a solver's module registers it (sys.modules makes repeats free)
         importlib.import_module(f"{__package__}.{module}")
     return sorted(SOLVERS)
 

@@ -1,0 +1,107 @@
+"""Values shown in error messages, cut to a bounded length without ever building the whole text first.
+
+A YAML file can hold a value whose full ``repr()`` is gigabytes (aliases repeating aliases, one long
+string), and a message must still be one short line. :func:`short_repr` is ``repr()`` for values whose
+repr fits in ``limit`` characters, and a prefix ending in ``...`` for the others; it walks containers
+lazily, so the cost is bounded by ``limit``, not by the value.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterator
+
+SHOWN_CHARS = 80  # how much of a value a message shows
+_BIG_INT_BITS = 4096  # repr() of larger ints is slow (and refused past 4300 digits): they are described instead
+
+
+def short_repr(value: Any, limit: int = SHOWN_CHARS) -> str:
+    """``repr(value)``, or its first ``limit - 3`` characters and ``...`` when it is longer (cost bounded by limit)."""
+    out: list[str] = []
+    size = 0
+    pieces = _pieces(value, set(), limit)
+    try:
+        for piece in pieces:
+            out.append(piece)
+            size += len(piece)
+            if size > limit:
+                break
+    finally:
+        pieces.close()
+    text = "".join(out)
+    return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
+
+
+def shorten(text: Any, limit: int = SHOWN_CHARS) -> str:
+    """Text (a YAML key, a path) cut to ``limit`` characters with ``...``; other values as :func:`short_repr`."""
+    if not isinstance(text, str):
+        return short_repr(text, limit)
+    return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
+
+
+def _pieces(value: Any, active: set, limit: int) -> Iterator[str]:
+    if isinstance(value, (str, bytes, bytearray)):
+        # a slice one past the limit is enough to know the repr is too long
+        yield repr(value[:limit + 1]) if len(value) > limit + 1 else repr(value)
+        return
+    if isinstance(value, int) and not isinstance(value, bool):
+        yield repr(value) if value.bit_length() <= _BIG_INT_BITS else f"<int of {value.bit_length()} bits>"
+        return
+    walk = next((w for base, w in _CONTAINERS if isinstance(value, base)), None)
+    if walk is None:
+        yield repr(value)[:limit + 1]  # scalars (float, None, dates, ...) have short reprs
+        return
+    if id(value) in active:  # a value that holds itself: shown as repr() shows it
+        yield _SELF.get(type(value), "[...]" if isinstance(value, list) else "{...}")
+        return
+    active.add(id(value))
+    try:
+        yield from walk(value, active, limit)
+    finally:
+        active.discard(id(value))
+
+
+def _list(value, active, limit):
+    yield "["
+    for i, item in enumerate(value):
+        if i:
+            yield ", "
+        yield from _pieces(item, active, limit)
+    yield "]"
+
+
+def _tuple(value, active, limit):
+    yield "("
+    for i, item in enumerate(value):
+        if i:
+            yield ", "
+        yield from _pieces(item, active, limit)
+    yield ",)" if len(value) == 1 else ")"
+
+
+def _dict(value, active, limit):
+    yield "{"
+    for i, (k, v) in enumerate(value.items()):
+        if i:
+            yield ", "
+        yield from _pieces(k, active, limit)
+        yield ": "
+        yield from _pieces(v, active, limit)
+    yield "}"
+
+
+def _set(value, active, limit):
+    if not value:
+        yield "set()" if isinstance(value, set) else "frozenset()"
+        return
+    frozen = not isinstance(value, set)
+    yield "frozenset({" if frozen else "{"
+    for i, item in enumerate(value):
+        if i:
+            yield ", "
+        yield from _pieces(item, active, limit)
+    yield "})" if frozen else "}"
+
+
+# subclasses (YAML's LineDict, LineList) are shown as their base: their own repr could be unbounded
+_CONTAINERS = ((list, _list), (tuple, _tuple), (dict, _dict), (set, _set), (frozenset, _set))
+_SELF = {tuple: "(...)"}
