@@ -128,7 +128,9 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
 def _bank_build(args) -> int:
     from .bank.bank import build_bank
     from .bank.sources import default_recipes, load_rig
+    from .util.atomic import check_writable_folder
 
+    check_writable_folder(args.output)  # before the build, not after it
     rig = load_rig(args.rig)
     recipes = args.recipes or default_recipes(args.rig)
     bank = build_bank(rig, recipes)
@@ -157,7 +159,10 @@ def _bank_preview(args) -> int:
     from .bank.preview import contact_sheet
     from .pipeline.options import parse_size
 
+    from .util.atomic import check_writable_folder
+
     w, h = _flag(parse_size, args.cell, "--cell")
+    check_writable_folder(args.output)  # before rendering every entry
     bank = _load_bank(args.bank)
     contact_sheet(bank, args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
     _say(args, f"wrote {args.output}: {bank.K} entries")

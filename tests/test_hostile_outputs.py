@@ -202,3 +202,12 @@ def test_a_killed_png_sequence_leaves_a_named_folder_the_next_run_removes(tmp_pa
     with PngSequenceWriter(str(tmp_path / "f_%04d.png"), 25, (16, 16)) as w:
         w.append(np.zeros((16, 16, 3), np.uint8))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f_0000.png"]
+
+
+def test_bank_preview_checks_its_output_before_rendering(tmp_path, capsys, monkeypatch):
+    import fapstream.bank.preview as preview
+
+    (tmp_path / "sheet.png").mkdir()
+    monkeypatch.setattr(preview, "contact_sheet", lambda *a, **k: pytest.fail("rendered before the check"))
+    assert main(["bank", "preview", "default", "-o", str(tmp_path / "sheet.png"), "-q"]) == 2
+    assert "sheet.png: is a folder" in capsys.readouterr().err
