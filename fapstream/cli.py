@@ -37,6 +37,15 @@ examples:
 """
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line errors (``fapplay: error: ...``, exit 2) instead of usage dumps."""
+
+    def error(self, message: str):
+        """Print one line and exit 2."""
+        command = self.prog.removeprefix("fapplay").strip()
+        self.exit(2, f"fapplay: error: {command + ': ' if command else ''}{message} (see {self.prog} --help)\n")
+
+
 def _setup_logging(verbosity: int) -> None:
     # default: warnings only (the commands print their own one-line summary); -v: everything
     level = logging.ERROR if verbosity < 0 else logging.WARNING if verbosity == 0 else logging.DEBUG
@@ -99,7 +108,7 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
                               "  fapplay bank build --rig ict:../ICT-FaceKit/FaceXModel --recipes rig -o ict_rig.npz\n"
                               "  fapplay bank info head.npz --json\n  fapplay bank preview default -o sheet.png",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    bsub = p.add_subparsers(dest="bank_command", metavar="ACTION", required=True)
+    bsub = p.add_subparsers(dest="bank_command", metavar="ACTION", required=True, parser_class=_Parser)
     b = bsub.add_parser("build", help="build a bank from a rig and recipes")
     b.add_argument("--rig", default="default", help="default, ict:PATH (ICT-FaceKit folder or archive) or dir:PATH "
                    "(a folder of meshes with one topology and fp.yaml)")
@@ -178,7 +187,7 @@ def _load_bank(spec: str):
 # -- play (the main job) ----------------------------------------------------------------------------
 def play_parser() -> argparse.ArgumentParser:
     """The parser of ``fapplay FILE.fap -o OUT [options]``."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="fapplay", formatter_class=argparse.RawDescriptionHelpFormatter, epilog=EPILOG_MAIN,
         description="Play an MPEG-4 FAP stream on a face: each frame is solved against an expression bank "
                     "(a genetic algorithm by default) and rendered offscreen. The output format follows the "
@@ -449,9 +458,9 @@ SUBCOMMANDS: dict[str, tuple[Callable, Callable | None]] = {
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of the subcommands (``fapplay COMMAND ...``)."""
-    p = argparse.ArgumentParser(prog="fapplay", formatter_class=argparse.RawDescriptionHelpFormatter,
+    p = _Parser(prog="fapplay", formatter_class=argparse.RawDescriptionHelpFormatter,
                                 epilog=EPILOG_MAIN)
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for make, run in SUBCOMMANDS.values():
         sp = make(sub)
         if run is not None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -20,6 +21,8 @@ from ..errors import FapstreamError
 
 MAX_MEMBER_BYTES = 1 << 30  # 1 GiB: a member an archive may declare (a 100k-vertex, 200-entry bank is 240 MB)
 MAX_MEMBERS = 256
+# what a damaged archive raises while a member is read (a bad CRC, a broken deflate stream, a short file)
+ARCHIVE_ERRORS = (zipfile.BadZipFile, zlib.error, OSError, EOFError, ValueError)
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,7 @@ class Npz:
     def _header(self, info: zipfile.ZipInfo) -> Member:
         name = info.filename[:-4]
         try:
-            with self._zip.open(info) as fh:
+            with self._zip.open(info) as fh:  # also raises for a damaged local header
                 version = np.lib.format.read_magic(fh)
                 if version == (1, 0):
                     shape, fortran, dtype = np.lib.format.read_array_header_1_0(fh)
@@ -109,9 +112,14 @@ class Npz:
         """The member as an array after checking its dtype kind (``f`` float, ``i``/``u`` integer, ``b`` bool,
         ``U`` text), its rank or its shape (None entries match any size) and, with ``finite``, its values."""
         m = self.check(name, kinds, ndim, shape)
-        with self._zip.open(name + ".npy") as fh:
-            fh.seek(m.offset)
-            data = fh.read(m.nbytes)
+        try:
+            with self._zip.open(name + ".npy") as fh:
+                fh.seek(m.offset)
+                data = fh.read(m.nbytes)
+        except ARCHIVE_ERRORS as e:
+            raise self.error(name, f"is damaged ({_short(e)})") from None
+        if len(data) != m.nbytes:
+            raise self.error(name, "ends early (a truncated archive)")
         a = np.frombuffer(data, dtype=m.dtype).reshape(m.shape).copy()
         if finite and a.dtype.kind == "f" and not np.isfinite(a).all():
             raise self.error(name, "holds NaN or infinite values")
@@ -136,13 +144,16 @@ class Npz:
         m = self.member(name)
         row_shape = m.shape[1:]
         row_bytes = int(np.prod(row_shape, dtype=np.int64)) * m.dtype.itemsize
-        with self._zip.open(name + ".npy") as fh:
-            fh.seek(m.offset)
-            for _ in range(m.shape[0]):
-                data = fh.read(row_bytes)
-                if len(data) != row_bytes:
-                    raise self.error(name, "ends early (a truncated archive)")
-                yield np.frombuffer(data, dtype=m.dtype).reshape(row_shape)
+        try:
+            with self._zip.open(name + ".npy") as fh:
+                fh.seek(m.offset)
+                for _ in range(m.shape[0]):
+                    data = fh.read(row_bytes)
+                    if len(data) != row_bytes:
+                        raise self.error(name, "ends early (a truncated archive)")
+                    yield np.frombuffer(data, dtype=m.dtype).reshape(row_shape)
+        except ARCHIVE_ERRORS as e:
+            raise self.error(name, f"is damaged ({_short(e)})") from None
 
     def close(self) -> None:
         """Close the archive."""
