@@ -7,6 +7,10 @@ from pathlib import Path
 
 import pytest
 
+# the suite (and the CLIs it runs in subprocesses) solves with the compiled kernels, compiling them once if the
+# cache is cold; tests/test_kernels.py covers the numpy path and the dispatch, which give the same numbers
+os.environ.setdefault("FAPSTREAM_KERNELS", "compiled")
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = Path(os.environ.get("FAPSTREAM_SHARED", ROOT.parent / "shared"))
 

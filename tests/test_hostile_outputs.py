@@ -211,3 +211,23 @@ def test_bank_preview_checks_its_output_before_rendering(tmp_path, capsys, monke
     monkeypatch.setattr(preview, "contact_sheet", lambda *a, **k: pytest.fail("rendered before the check"))
     assert main(["bank", "preview", "default", "-o", str(tmp_path / "sheet.png"), "-q"]) == 2
     assert "sheet.png: is a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("option, expect", [
+    ("generations=abc", "generations: expected a whole number in 1..10000, got 'abc'"),
+    ("generations=-5", "generations: expected a whole number in 1..10000, got -5"),
+    ("generations=100000000", "generations: expected a whole number in 1..10000"),
+    ("warm=bogus", "warm: expected one of elite, none, population, got 'bogus'"),
+    ("nope=1", "unknown option 'nope'"),
+])
+def test_solver_options_are_checked_by_the_solvers_declarations(tmp_path, capsys, option, expect):
+    assert main([SMILE, "-o", str(tmp_path / "c.mp4"), "--solver-option", option, "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "solver ga: " in err[0] and expect in err[0], err
+    from fapstream.pipeline.config import load_batch
+
+    b = tmp_path / "b.yaml"
+    b.write_text(f"jobs:\n  - input: {SMILE}\n    output: o.mp4\n    solver: ga-paper\n"
+                 f"    solver_options: {{warm: elite}}\n")
+    with pytest.raises(ConfigError, match=r"b\.yaml:2: jobs\[0\]: solver_options: solver ga-paper: warm: expected one"):
+        load_batch(str(b))

@@ -123,25 +123,28 @@ class Bank:
 
         Only entries with a non-zero weight are touched (solutions are sparse), and each entry's
         weight is first blended across the regions into one per-vertex factor, so a frame costs a
-        few passes over the mesh rather than R * K. ``dtype=np.float32`` is the fast path renderers use.
+        few passes over the mesh rather than R * K. ``dtype=np.float32`` is the fast path renderers use
+        (the blend runs in float32 or float64; any other dtype is blended in float64, then cast).
         """
         from .blend import blend_regions
 
         w = np.asarray(weights, np.float64)
         if w.ndim == 1:
             w = w[None]
-        used = np.flatnonzero(np.any(w != 0, axis=0))
-        out = np.zeros((self.V, 3), dtype)
-        if used.size == 0:
-            return out
-        if w.shape[0] > 1:
-            regions = self.regions
-        else:
-            regions = self.__dict__.get("_one_region")
-            if regions is None:
-                regions = self.__dict__["_one_region"] = np.ones((self.V, 1), np.float32)
-        blend_regions(self.disp, regions, w.astype(dtype), used, out)
-        return out
+        used = np.flatnonzero(np.any(w != 0, axis=0)).astype(np.int64, copy=False)
+        out_type = np.dtype(dtype)
+        run_type = out_type if out_type in (np.float32, np.float64) else np.dtype(np.float64)
+        out = np.zeros((self.V, 3), run_type)
+        if used.size:
+            if w.shape[0] > 1:
+                regions = np.ascontiguousarray(self.regions, np.float32)
+            else:
+                regions = self.__dict__.get("_one_region")
+                if regions is None:
+                    regions = self.__dict__["_one_region"] = np.ones((self.V, 1), np.float32)
+            # the blend takes exactly these types (one compiled signature per precision)
+            blend_regions(np.ascontiguousarray(self.disp, np.float32), regions, w.astype(run_type), used, out)
+        return out if run_type == out_type else out.astype(out_type)
 
     def positions(self, weights: np.ndarray, dtype=np.float64) -> np.ndarray:
         """(V, 3) vertex positions of a solution (see :meth:`displacement`)."""

@@ -361,6 +361,12 @@ class PlayOptions:
             values[name] = opt.parse(getattr(self, name), FieldWhere(name))
         if not values["video"] and not values["export_meshes"]:
             raise ConfigError("nothing to write: no video and no --export-meshes")
+        from ..solve.base import check_solver_options
+
+        try:  # each solver declares its own options (Solver.params): checked here, whatever front end set them
+            values["solver_options"] = check_solver_options(values["solver"], values["solver_options"])
+        except ConfigError as e:
+            raise ConfigError(f"solver_options: {e}") from None
         return replace(self, **values)
 
     def record(self, keep: Callable[[Option], bool] = lambda o: True) -> dict:

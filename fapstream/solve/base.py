@@ -92,11 +92,45 @@ def high_level_weights(bank: Bank, targets: FrameTargets) -> np.ndarray | None:
     return w
 
 
+@dataclass(frozen=True)
+class Param:
+    """One solver option: a whole number, a number or a choice, within a documented range."""
+
+    kind: type  # int, float or str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple = ()
+
+    def parse(self, value, where: str):
+        """The checked value; ConfigError naming ``where`` (e.g. ``solver ga: generations``) and what was expected."""
+        import math
+
+        from ..util.text import short_repr
+
+        if self.choices:
+            if not any(value == c and type(value) is type(c) for c in self.choices):  # 1 is not True here
+                raise ConfigError(f"{where}: expected one of {', '.join(map(str, self.choices))}, "
+                                  f"got {short_repr(value)}")
+            return value
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if ok and self.kind is int:
+            ok = float(value).is_integer()
+        if not ok or (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
+            what = "a whole number" if self.kind is int else "a number"
+            raise ConfigError(f"{where}: expected {what} in {self.lo:g}..{self.hi:g}, got {short_repr(value)}")
+        return self.kind(value)
+
+
+REGION_CHOICES = ("auto", "on", "off", True, False)
+
+
 class Solver(ABC):
     """Base class: holds the bank, the random generator and the per-stream state."""
 
     name = "base"
     uses_regions = True  # whether the solver honours the regions option
+    # the options a solver takes (--solver-option KEY=VALUE), each checked in make_solver before it is built
+    params: dict[str, Param] = {"regions": Param(str, choices=REGION_CHOICES)}
     # True: solutions carry a whole-mesh displacement (a bank-free solver); players then keep each frame's
     # targets so that :meth:`displacement` can rebuild it wherever the frame is rendered
     adds_displacement = False
@@ -185,11 +219,20 @@ def solver_names() -> list[str]:
     return sorted(SOLVERS)
 
 
-def make_solver(name: str, bank: Bank, seed: int = 0, **options) -> Solver:
-    """A solver by name (``ga``, ``ga-paper``, ``nnls``, ``rbf``) with its options."""
+def check_solver_options(name: str, options: dict) -> dict:
+    """The options checked against the solver's declared :attr:`Solver.params`; ConfigError naming the option."""
     if name not in solver_names():
         raise ConfigError(f"unknown solver {name!r} (expected one of {', '.join(sorted(SOLVERS))})")
-    try:
-        return SOLVERS[name](bank, seed=seed, **options)
-    except TypeError as e:
-        raise ConfigError(f"solver {name}: {e}") from None
+    params = SOLVERS[name].params
+    out = {}
+    for key, value in options.items():
+        if key not in params:
+            raise ConfigError(f"solver {name}: unknown option {key!r} (expected one of {', '.join(sorted(params))})")
+        out[key] = params[key].parse(value, f"solver {name}: {key}")
+    return out
+
+
+def make_solver(name: str, bank: Bank, seed: int = 0, **options) -> Solver:
+    """A solver by name (``ga``, ``ga-paper``, ``nnls``, ``rbf``) with its options (checked first)."""
+    checked = check_solver_options(name, options)  # first: it imports the solver modules, which register them
+    return SOLVERS[name](bank, seed=seed, **checked)

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Problem, Solver, register
-from .kernels import ga_kernel
+from . import jit
+from .base import Param, Problem, Solver, register
 from .lsq import normal_equations
 
 
@@ -30,6 +30,10 @@ class GASolver(Solver):
     """The recommended GA: least-squares fitness, blend crossover, mutation, elitism, LSQ polish, warm start."""
 
     name = "ga"
+    params = {**Solver.params, "generations": Param(int, 1, 10_000), "elites": Param(int, 0, 64),
+              "warm": Param(str, choices=("elite", "none", "population")), "polish": Param(int, 0, 1000),
+              "ridge": Param(float, 0.0, 1e6), "smooth": Param(float, 0.0, 1e6), "mutation": Param(float, 0.0, 10.0),
+              "wmax": Param(float, 1e-6, 100.0)}
 
     def __init__(self, bank, seed: int = 0, regions="auto", generations: int = 70, elites: int = 3,
                  warm: str = "elite", polish: int = 30, ridge: float = 1e-5, smooth: float = 0.0,
@@ -54,7 +58,7 @@ class GASolver(Solver):
         G = self.generations
         # one float32 block per frame: numpy's per-call cost dominates, and float32 halves the bits
         block = self.rng.random((R, G, 3 + 2 * K), dtype=np.float32)
-        u = block[:, :, :3]
+        u = block[:, :, :3].astype(np.float64)  # widened exactly: the picks were computed in float64 anyway
         alpha = -0.25 + 1.5 * block[:, :, 3:3 + K]
         # a gene mutates with probability 1/K; the same uniform, rescaled, gives a step of the chosen spread
         v = block[:, :, 3 + K:] * K
@@ -75,7 +79,7 @@ class GASolver(Solver):
         reseed = self.warm != "population" or n_carried == 0
         n_keep = self.elites if self.warm == "elite" else K + 1 + self.elites
         keep = np.empty((R, max(n_keep, 1), K))
-        best, best_e = ga_kernel(Q, c, e0, carried, n_carried, reseed, u, alpha, mut, self.wmax, self.polish,
-                                 hist, keep)
+        best, best_e = jit.kernels().ga_kernel(Q, c, e0, carried, n_carried, reseed, u, alpha, mut, self.wmax,
+                                               self.polish, hist, keep)
         self._pop = keep
         return best, None, {"energy": best_e, "history": hist}

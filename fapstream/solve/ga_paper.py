@@ -10,7 +10,8 @@ FPs of that region); the region answers are blended with the bank's soft region 
 Every individual is a linear combination of bank entries and averaging and scaling are linear, so
 an individual is held as a weight vector (K,) with its FP motion (P, 3); this is the same algorithm
 as averaging whole meshes (``fapstream.solve.reference`` does it literally; a test shows the two
-agree), at a fraction of the cost. The kernel is compiled with numba.
+agree), at a fraction of the cost. The kernel is compiled with numba (or runs as its numpy mirror,
+see :mod:`fapstream.solve.jit`).
 
 Decisions where the paper is silent:
 
@@ -28,8 +29,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Problem, Solver, register
-from .kernels import paper_ga_kernel
+from . import jit
+from .base import Param, Problem, Solver, register
 
 MEMBERSHIP = 0.2  # an FP belongs to a region's sub-goal where its region weight exceeds this
 
@@ -42,7 +43,7 @@ def subgoals(prob: Problem, P: int, R: int, movable: np.ndarray):
     constrained = prob.mask.any(axis=1) & movable
     member = np.zeros((P, R))
     member[prob.fp] = prob.rho  # rows of one FP repeat the same weights
-    insub = ((member > MEMBERSHIP) & constrained[:, None]).T.astype(np.float64)  # (R, P)
+    insub = np.ascontiguousarray(((member > MEMBERSHIP) & constrained[:, None]).T, np.float64)  # (R, P)
     valid = insub * (tnorm > 0)[None, :]
     tlen = (insub * tnorm[None, :]).sum(axis=1)
     return T, tnorm, valid, insub, tlen
@@ -53,6 +54,8 @@ class PaperGASolver(Solver):
     """The paper's GA (population = the bank, 3-way tournament, average + length rescale, 70 generations)."""
 
     name = "ga-paper"
+    params = {**Solver.params, "generations": Param(int, 1, 10_000),
+              "warm": Param(str, choices=("none", "population")), "wcap": Param(float, 1e-6, 100.0)}
 
     def __init__(self, bank, seed: int = 0, regions="on", generations: int = 70, warm: str = "none",
                  wcap: float = 2.0):
@@ -102,7 +105,7 @@ class PaperGASolver(Solver):
         W, F, sizes = self.populations(prob, insub)
         u = self.draw(self.R)
         hist = np.zeros((self.R, self.generations + 1))
-        best, best_fit = paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, self.wcap, hist)
+        best, best_fit = jit.kernels().paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, self.wcap, hist)
         best[tlen <= 0] = 0.0  # a region with nothing to match stays neutral
         self._pop, self._sizes = W, sizes
         return best, None, {"fitness": best_fit, "history": hist}

@@ -3,6 +3,14 @@
 They live in one module on purpose: numba's on-disk cache checks only the source file of the
 function it compiled, so a kernel calling a kernel in another file would keep running a stale copy
 of the callee after an edit.
+
+Nothing here compiles on import. :func:`compile_all` compiles (or loads from numba's cache) the one
+signature of each kernel, :func:`load_cached` only loads; both then freeze the kernels to that
+signature, so a caller passing other types gets a TypeError instead of a silent second compile.
+:mod:`fapstream.solve.jit` decides which of the two runs, or whether the bit-identical numpy mirror
+(:mod:`fapstream.solve.kernels_np`) does. Every kernel is written so that mirror can reproduce it
+exactly: no BLAS call (its summation order is the library's), every reduction a plain loop in index
+order, fastmath off (IEEE operations in source order, no FMA contraction).
 """
 
 from __future__ import annotations
@@ -43,17 +51,23 @@ def box_qp(Q, c, w, wmax, iters, tol):
     Projected Newton on the free set: variables at a bound whose gradient pushes outward are held,
     the others take the exact Newton step of the reduced system, cut back at the first bound hit.
     The energy is convex, so this reaches the global optimum; it usually takes 2-5 iterations from
-    a good start. Returns the number of iterations run.
+    a good start. Q (K, K), c (K,), w (K,). Returns the number of iterations run.
     """
     K = w.shape[0]
     for k in range(K):
         w[k] = min(max(w[k], 0.0), wmax)
     free = np.empty(K, np.int64)
     L = np.empty((K, K))
+    g = np.empty(K)
     gF = np.empty(K)
     d = np.empty(K)
     for it in range(iters):
-        g = Q @ w - c
+        # Q w - c as a loop, not Q @ w: BLAS sums in an order of its own, which the numpy mirror cannot match
+        for k in range(K):
+            s = 0.0
+            for j in range(K):
+                s += Q[k, j] * w[j]
+            g[k] = s - c[k]
         nf = 0
         for k in range(K):
             held = (w[k] <= 0.0 and g[k] >= 0.0) or (w[k] >= wmax and g[k] <= 0.0)
@@ -99,8 +113,8 @@ def box_qp(Q, c, w, wmax, iters, tol):
 
 
 @njit(cache=True)
-def _fitness(F, T, tnorm, valid):
-    """Mean cos(angle) between target and candidate FP motion over the valid FPs (F, T: (P, 3))."""
+def fitness(F, T, tnorm, valid):
+    """Mean cos(angle) between target and candidate FP motion over the valid FPs (F, T: (P, 3); tnorm, valid: (P,))."""
     s = 0.0
     n = 0.0
     for p in range(T.shape[0]):
@@ -115,17 +129,18 @@ def _fitness(F, T, tnorm, valid):
 
 
 @njit(cache=True)
-def _length_sum(F, insub):
+def length_sum(F, insub):
+    """Sum of the FP motion lengths |F[p]| over the FPs with insub[p] != 0 (F: (P, 3), insub: (P,))."""
     s = 0.0
     for p in range(F.shape[0]):
         if insub[p] != 0.0:
-            s += np.sqrt(F[p, 0] ** 2 + F[p, 1] ** 2 + F[p, 2] ** 2)
+            s += np.sqrt(F[p, 0] * F[p, 0] + F[p, 1] * F[p, 1] + F[p, 2] * F[p, 2])
     return s
 
 
 @njit(cache=True)
 def pick3(u, n):
-    """Three distinct indices in [0, n) from three uniforms (the same choices in every implementation)."""
+    """Three distinct indices in [0, n) from three uniforms u (3,) (the same choices in every implementation)."""
     i = min(int(u[0] * n), n - 1)
     j = min(int(u[1] * (n - 1)), n - 2)
     if j >= i:
@@ -160,7 +175,7 @@ def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
         if n < 3:
             # too few members to breed: the best member is the answer
             for a in range(n):
-                f = _fitness(F[r, a], T, tnorm, valid[r])
+                f = fitness(F[r, a], T, tnorm, valid[r])
                 if f > best_fit[r]:
                     best_fit[r] = f
                     best[r] = W[r, a]
@@ -170,7 +185,7 @@ def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
                 best_fit[r] = 0.0
             continue
         for a in range(n):
-            fit[a] = _fitness(F[r, a], T, tnorm, valid[r])
+            fit[a] = fitness(F[r, a], T, tnorm, valid[r])
             if fit[a] > best_fit[r]:
                 best_fit[r] = fit[a]
                 best[r] = W[r, a]
@@ -185,7 +200,7 @@ def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
                 worst, pb = pb, worst
             child_w[:] = 0.5 * (W[r, pa] + W[r, pb])
             child_f[:, :] = 0.5 * (F[r, pa] + F[r, pb])
-            length = _length_sum(child_f, insub[r])
+            length = length_sum(child_f, insub[r])
             if length > 1e-12 * tlen[r]:
                 s = tlen[r] / length
                 top = child_w.max()
@@ -193,7 +208,7 @@ def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
                     s = wcap / top
                 W[r, worst] = s * child_w
                 F[r, worst] = s * child_f
-                fit[worst] = _fitness(F[r, worst], T, tnorm, valid[r])
+                fit[worst] = fitness(F[r, worst], T, tnorm, valid[r])
                 if fit[worst] > best_fit[r]:
                     best_fit[r] = fit[worst]
                     best[r] = W[r, worst]
@@ -203,6 +218,7 @@ def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
 
 @njit(cache=True)
 def _energy(Q, c, e0, w):
+    """w Q w - 2 c w + e0 for Q (K, K), c (K,), w (K,), skipping the zero weights."""
     K = w.shape[0]
     e = e0
     for k in range(K):
@@ -217,7 +233,7 @@ def _energy(Q, c, e0, w):
 
 @njit(cache=True)
 def _rescale_energy(Q, c, e0, w, wmax):
-    """Scale w in place to its least-squares-optimal length within [0, wmax]; return its energy.
+    """Scale w (K,) in place to its least-squares-optimal length within [0, wmax]; return its energy.
 
     E(s w) = s^2 wQw - 2 s c.w + e0, so one pass over Q gives both the best s and the energy.
     """
@@ -254,7 +270,7 @@ def ga_kernel(Q, c, e0, elites, n_elites, reseed, u, alpha, mut, wmax, sweeps, h
     Q (R, K, K), c (R, K), e0 (R,): the region energies. The population is the bank members, each
     at its least-squares intensity, plus the neutral face (when ``reseed``), plus the first
     ``n_elites`` rows of elites (R, E, K) carried from the previous frame. u (R, G, 3): tournament
-    uniforms; alpha (R, G, K): crossover factors; mut (R, G, K): mutation steps (mostly 0).
+    uniforms; alpha (R, G, K) float32: crossover factors; mut (R, G, K): mutation steps (mostly 0).
     hist (R, G + 1) receives the best energy per generation; keep (R, Ek, K) the best Ek individuals
     of the final population, best (polished) first, for the next frame.
     """
@@ -284,6 +300,14 @@ def ga_kernel(Q, c, e0, elites, n_elites, reseed, u, alpha, mut, wmax, sweeps, h
             W[n] = elites[r, i]
             E[n] = _energy(Q[r], c[r], e0[r], W[n])
             n += 1
+        if n == 0:
+            # no population at all (never from the solver): the neutral face
+            best_e[r] = e0[r]
+            for g in range(G + 1):
+                hist[r, g] = e0[r]
+            for slot in range(keep.shape[1]):
+                keep[r, slot] = best[r]
+            continue
         bi = 0
         for a in range(n):
             if E[a] < E[bi]:
@@ -336,3 +360,44 @@ def ga_kernel(Q, c, e0, elites, n_elites, reseed, u, alpha, mut, wmax, sweeps, h
                 used[bj] = True
                 keep[r, slot] = W[bj]
     return best, best_e
+
+
+# The one signature of each kernel, callees before their callers: compiling a caller then reuses the
+# callee's compiled code instead of making a second specialisation of it. Arrays are C-contiguous
+# float64 except where noted; the solvers pass exactly these types.
+SIGNATURES = {
+    "_chol_solve": "void(f8[:, ::1], i8[::1], i8, f8[:, ::1], f8[::1], f8[::1])",
+    "box_qp": "i8(f8[:, ::1], f8[::1], f8[::1], f8, i8, f8)",
+    "fitness": "f8(f8[:, ::1], f8[:, ::1], f8[::1], f8[::1])",
+    "length_sum": "f8(f8[:, ::1], f8[::1])",
+    "pick3": "UniTuple(i8, 3)(f8[::1], i8)",
+    "paper_ga_kernel": "Tuple((f8[:, ::1], f8[::1]))(f8[:, :, ::1], f8[:, :, :, ::1], i8[::1], f8[:, ::1], f8[::1], "
+                       "f8[:, ::1], f8[:, ::1], f8[::1], f8[:, :, ::1], f8, f8[:, ::1])",
+    "_energy": "f8(f8[:, ::1], f8[::1], f8, f8[::1])",
+    "_rescale_energy": "f8(f8[:, ::1], f8[::1], f8, f8[::1], f8)",
+    # alpha (the eighth argument) is float32, as drawn: the kernel widens each factor exactly, no copy needed
+    "ga_kernel": "Tuple((f8[:, ::1], f8[::1]))(f8[:, :, ::1], f8[:, ::1], f8[::1], f8[:, :, ::1], i8, b1, "
+                 "f8[:, :, ::1], f4[:, :, ::1], f8[:, :, ::1], f8, i8, f8[:, ::1], f8[:, :, ::1])",
+}
+
+
+def compile_all() -> None:
+    """Load every kernel's signature from numba's cache, compiling (and caching) those that are not there."""
+    from ..bank.blend import compile_signatures
+
+    for name, sig in SIGNATURES.items():
+        compile_signatures(globals()[name], (sig,))
+
+
+def load_cached() -> bool | None:
+    """Load every kernel's signature from numba's cache without compiling: True if all loaded, False if any
+    is missing, None if this numba cannot tell (then only :func:`compile_all` can)."""
+    from ..bank.blend import load_overload
+
+    for name, sig in SIGNATURES.items():
+        found = load_overload(globals()[name], sig)
+        if not found:
+            return found
+    for name in SIGNATURES:
+        globals()[name].disable_compile()
+    return True

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from .base import Problem, Solver, register
+from .base import Param, Problem, Solver, register
 
 
 def normal_equations(prob: Problem, ridge: float, smooth: float = 0.0, prev: np.ndarray | None = None):
@@ -41,6 +41,8 @@ class NNLSSolver(Solver):
     """Bounded (0 <= w <= wmax) least squares per region, with optional ridge and temporal smoothing."""
 
     name = "nnls"
+    params = {**Solver.params, "ridge": Param(float, 0.0, 1e6), "smooth": Param(float, 0.0, 1e6),
+              "wmax": Param(float, 1e-6, 100.0)}
 
     def __init__(self, bank, seed: int = 0, regions="auto", ridge: float = 1e-5, smooth: float = 0.0,
                  wmax: float = 1.0):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 
-from .base import Problem, Solver, register
+from .base import Param, Problem, Solver, register
 
 
 @register
@@ -17,6 +17,8 @@ class RBFSolver(Solver):
     """Thin-plate-spline interpolation of the FP displacements over the whole mesh, per axis."""
 
     name = "rbf"
+    params = {"kernel": Param(str, choices=("thin_plate_spline", "linear", "cubic", "quintic")),
+              "smoothing": Param(float, 0.0, 1e6)}
     uses_regions = False
     adds_displacement = True
 

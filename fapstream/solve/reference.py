@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..bank.bank import Bank
+from . import jit
 from .base import Problem
 from .ga_paper import subgoals
-from .kernels import _fitness, _length_sum, pick3
 
 
 def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarray, R: int,
@@ -18,6 +18,7 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
     ``u`` (R, G, 3) are the tournament uniforms (the same draws the fast solver uses). The weight
     cap is applied through the mesh's known blend weights, exactly as in the fast solver.
     """
+    kern = jit.kernels()
     T, tnorm, valid, insub, tlen = subgoals(prob, bank.P, R, movable)
     maskf = prob.mask.astype(float)
     answers = []
@@ -31,7 +32,7 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
 
         def fitness(mesh):
             # the same scalar cosine mean as the fast solver, so ties break identically
-            return _fitness(np.ascontiguousarray(mesh[bank.fp_vertex] * maskf), T, tnorm, valid[r])
+            return kern.fitness(np.ascontiguousarray(mesh[bank.fp_vertex] * maskf), T, tnorm, valid[r])
 
         if tlen[r] <= 0 or not meshes:
             answers.append(np.zeros((bank.V, 3)))
@@ -42,7 +43,7 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
         n = len(meshes)
         if n >= 3:
             for g in range(u.shape[1]):
-                i, j, k = pick3(u[r, g], n)
+                i, j, k = kern.pick3(u[r, g], n)
                 worst, pa, pb = i, j, k
                 if fit[pa] < fit[worst]:
                     worst, pa = pa, worst
@@ -51,7 +52,7 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
                 child = 0.5 * (meshes[pa] + meshes[pb])
                 cw = 0.5 * (weights[pa] + weights[pb])
                 F = child[bank.fp_vertex] * maskf
-                length = _length_sum(np.ascontiguousarray(F), insub[r])
+                length = kern.length_sum(np.ascontiguousarray(F), insub[r])
                 if length > 1e-12 * tlen[r]:
                     s = tlen[r] / length
                     if cw.max() > 0 and s * cw.max() > wcap:
