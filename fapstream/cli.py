@@ -480,7 +480,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except FapstreamError as e:
-        print(f"fapplay: error: {e}", file=sys.stderr)
+        from .util.text import one_line
+
+        print(f"fapplay: error: {one_line(str(e))}", file=sys.stderr)  # one line, whatever a value held
         return 2
     except KeyboardInterrupt:
         print("fapplay: interrupted", file=sys.stderr)

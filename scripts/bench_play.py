@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+# the warm path everywhere here (bench_firstrun measures the first run after install on its own caches)
+os.environ.setdefault("FAPSTREAM_KERNELS", "compiled")
 
 
 def make_clip(path: str, frames: int) -> None:
@@ -172,6 +174,7 @@ def main() -> None:
     ap.add_argument("--ict", default=str(ROOT.parent / "shared" / "facebanks" / "ict-facekit"),
                     help="ICT-FaceKit folder for the short-clip run on a second face (skipped if absent)")
     ap.add_argument("--only-short", action="store_true", help="only the short-clip and first-run comparisons")
+    ap.add_argument("--first-runs", type=int, default=3, help="repetitions of the first-run comparison [3]")
     ap.add_argument("--quick", action="store_true", help="short clips (a smoke run; figures are not meaningful)")
     ap.add_argument("--child", nargs="+", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -200,7 +203,7 @@ def main() -> None:
             sys.path.insert(0, str(ROOT / "scripts"))
             from bench_firstrun import measure
 
-            first = measure(short, size=args.size)
+            first = measure(short, size=args.size, runs=args.first_runs)
         except ImportError:
             pass
         print(f"short clips: {args.short} frames at {args.size}, solver ga; fapplay end to end (play(): bank load, "
@@ -210,8 +213,10 @@ def main() -> None:
         for label, f, c in rows:
             print(f"{label:<16} {f['fps']:>17.1f} {f['workers']:>8} {c['fps']:>21.1f} {f['fps'] / c['fps']:>6.2f}")
         if first:
-            print(f"first play with an empty kernel cache {first['first_s']:.2f} s, warm play {first['warm_s']:.2f} s: "
-                  f"ratio {first['ratio']:.2f}")
+            m = first["median"]
+            print(f"first play after install (empty kernel cache) {m['first']:.2f} s, warm play {m['warm']:.2f} s "
+                  f"(fapplay as a subprocess, start-up included; medians of {args.first_runs}): "
+                  f"first / warm = {first['ratio']:.2f}")
         if args.only_short:
             return
         clip = os.path.join(tmp, "clip.fap")

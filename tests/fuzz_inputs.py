@@ -39,7 +39,11 @@ def stubbed(monkeypatch, tmp_path):
     import fapstream.pipeline.play as play
 
     monkeypatch.setattr(play, "run_prepared", lambda prepared, output, progress=None, t0=None: _Result(prepared))
-    monkeypatch.setattr(batch, "run_local", lambda specs, parallel, on_result, func=None: None)
+    def no_jobs(specs, parallel, on_result, func=None):
+        for s in specs:
+            on_result(batch.JobResult(s.job.index, s.job.name, "skipped", s.job.input, s.job.output))
+
+    monkeypatch.setattr(batch, "run_local", no_jobs)
     monkeypatch.chdir(tmp_path)
     return tmp_path
 

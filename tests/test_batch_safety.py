@@ -6,7 +6,6 @@ output only when it is readable and complete."""
 from __future__ import annotations
 
 import json
-import resource
 import shutil
 import subprocess
 import sys
@@ -15,6 +14,8 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
+
+import limits
 
 from fapstream.cli import main
 from fapstream.errors import ConfigError
@@ -26,7 +27,6 @@ ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
 TINYRIG = ROOT / "tests" / "data" / "tinyrig"
 CPU_SECONDS = 20  # of CPU, not wall-clock, time: loading the most jobs takes about 3
-ADDRESS_SPACE = 2 << 30
 
 
 def write(path: Path, text: str) -> Path:
@@ -222,11 +222,6 @@ def test_run_batch_checks_again_after_overrides(folder):
 # -- 3. linear checks, bounded job count --------------------------------------------------------------------------
 
 
-def _limits():
-    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
-    resource.setrlimit(resource.RLIMIT_CPU, (CPU_SECONDS, CPU_SECONDS + 1))
-
-
 def load_limited(path: Path) -> subprocess.CompletedProcess:
     """load_batch(path) in a child under the memory and CPU limits; fail the test if the limits killed it."""
     code = textwrap.dedent("""
@@ -238,7 +233,7 @@ def load_limited(path: Path) -> subprocess.CompletedProcess:
         except ConfigError as e:
             print(e)
     """)
-    proc = subprocess.run([sys.executable, "-c", code, str(path)], preexec_fn=_limits, capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], preexec_fn=limits.limiter(CPU_SECONDS), capture_output=True, text=True)
     assert proc.returncode == 0, f"exit {proc.returncode} (a negative one is the limits' signal): {proc.stderr[-2000:]}"
     return proc
 

@@ -4,7 +4,6 @@ address space, a few CPU seconds per process); the old code, decoding the whole 
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import textwrap
@@ -13,12 +12,13 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+import limits
+
 from fapstream.errors import RenderError
 from fapstream.render import open_writer, probe_media
 from fapstream.render.video import check_audio, ffmpeg_exe
 
 CPU_SECONDS = 5
-ADDRESS_SPACE = 2 << 30
 # peak resident memory a child (and each ffmpeg it ran) may reach: decoding the whole track into memory, as
 # the old check did, took 1.2 GB, which still fits the address-space limit
 PEAK_RSS_KB = 400 * 1024
@@ -37,12 +37,6 @@ def long_flac(tmp_path_factory):
     return path
 
 
-def _limits():
-    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
-    # soft below hard: a runaway gets SIGXCPU (a visible signal) before the SIGKILL
-    resource.setrlimit(resource.RLIMIT_CPU, (CPU_SECONDS, CPU_SECONDS + 1))
-
-
 _REPORT_RSS = """
 import resource
 print("RSS", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
@@ -53,7 +47,7 @@ def run_limited(code: str, *args: str) -> str:
     """Run Python ``code`` in a child under the limits (ffmpeg children inherit them) and return its output;
     fail on an error, a kill, or a peak resident size above PEAK_RSS_KB in the child or its ffmpeg runs."""
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code) + _REPORT_RSS, *map(str, args)],
-                          preexec_fn=_limits, capture_output=True, text=True)
+                          preexec_fn=limits.limiter(CPU_SECONDS), capture_output=True, text=True)
     assert proc.returncode == 0, f"exit {proc.returncode}: {proc.stderr[-2000:]}"
     out, _, rss = proc.stdout.rpartition("RSS ")
     own, children = (int(x) for x in rss.split())

@@ -6,13 +6,14 @@ CPU seconds), and the test asserts the project's error, not a kill."""
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import textwrap
 from pathlib import Path
 
 import pytest
+
+import limits
 
 from fapstream.errors import ConfigError
 from fapstream.pipeline import config
@@ -24,21 +25,11 @@ from fapstream.util.yamlio import MAX_BYTES, MAX_DEPTH, MAX_INT_DIGITS, MAX_NODE
 ROOT = Path(__file__).resolve().parent.parent
 SMILE = ROOT / "samples" / "smile.fap"
 CPU_SECONDS = 20
-ADDRESS_SPACE = 2 << 30
-
-
-def _limits():
-    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
-    # soft below hard: a runaway gets SIGXCPU (a visible signal) before the SIGKILL
-    resource.setrlimit(resource.RLIMIT_CPU, (CPU_SECONDS, CPU_SECONDS + 1))
 
 
 def run_limited(code: str, *args: str) -> subprocess.CompletedProcess:
-    """Run Python ``code`` in a child under the memory and CPU limits; fail the test if the limits killed it."""
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], preexec_fn=_limits,
-                          capture_output=True, text=True)
-    assert proc.returncode >= 0, f"killed by signal {-proc.returncode}: {proc.stderr[-2000:]}"
-    return proc
+    """Run Python ``code`` in a child under this module's limits (see tests/limits.py)."""
+    return limits.run_limited(code, *args, cpu_seconds=CPU_SECONDS)
 
 
 def fapplay(*argv) -> subprocess.CompletedProcess:

@@ -8,13 +8,13 @@ from __future__ import annotations
 import io
 import math
 import os
-import resource
 import subprocess
 import sys
-import textwrap
 
 import numpy as np
 import pytest
+
+import limits
 
 from fapstream.errors import ConfigError, FapFormatError
 from fapstream.mpeg4 import FapReader, parse_fap, read_fap
@@ -22,7 +22,6 @@ from fapstream.mpeg4.fapfile import FPS_RANGE, MAX_FAP_VALUE, MAX_FRAME_GAP, MAX
 from fapstream.mpeg4.timeline import MAX_OUTPUT_SECONDS, output_frame_count
 
 CPU_SECONDS = 8
-ADDRESS_SPACE = 2 << 30
 
 
 def mask(*on, n=68):
@@ -35,18 +34,9 @@ def mask(*on, n=68):
 M3 = mask(3)
 
 
-def _limits():
-    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
-    # soft below hard: a runaway gets SIGXCPU (a visible signal) before the SIGKILL
-    resource.setrlimit(resource.RLIMIT_CPU, (CPU_SECONDS, CPU_SECONDS + 1))
-
-
 def run_limited(code: str, *args: str) -> subprocess.CompletedProcess:
-    """Run Python ``code`` in a child under the memory and CPU limits; fail the test if the limits killed it."""
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(code), *args], preexec_fn=_limits,
-                          capture_output=True, text=True)
-    assert proc.returncode >= 0, f"killed by signal {-proc.returncode}: {proc.stderr[-2000:]}"
-    return proc
+    """Run Python ``code`` in a child under this module's limits (see tests/limits.py)."""
+    return limits.run_limited(code, *args, cpu_seconds=CPU_SECONDS)
 
 
 def fapplay(*argv: str, warnings_as_errors: bool = False) -> subprocess.CompletedProcess:

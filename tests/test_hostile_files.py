@@ -112,3 +112,55 @@ def test_fapplay_check_with_a_corrupt_golden_or_a_golden_path_that_is_a_file(tmp
     f.write_text("x")
     assert main(["check", SMILE, "--golden", str(f), "--update", "-q"]) == 2
     assert "file: is a file; expected a folder of golden frames" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def tiny_bank_arrays(tmp_path_factory):
+    from fapstream.bank.bank import build_bank
+    from fapstream.bank.sources import load_rig
+
+    path = tmp_path_factory.mktemp("bank") / "tiny.npz"
+    build_bank(load_rig(f"dir:{ROOT / 'tests' / 'data' / 'tinyrig'}"), "rig").save(path)
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+@pytest.mark.parametrize("case, expect", [
+    ("object", "member 'disp': holds Python objects"),
+    ("no-json", "no member 'json'; not a bank file"),
+    ("no-faces", "no member 'faces'; not a bank file"),
+    ("version-abc", "member 'format_version': is <U3; expected integer"),
+    ("json-bad", "member 'json': is not valid JSON"),
+    ("json-list", "member 'json': expected a JSON object"),
+    ("fapu-3", "member 'fapu': has shape (3,); expected (5)"),
+    ("fp-float", "member 'fp_vertex': is float64; expected integer"),
+    ("fapu-nan", "member 'fapu': holds NaN or infinite values"),
+    ("fapu-zero", "FAPU distances must be finite and positive"),
+])
+def test_bad_bank_files_give_one_line_naming_the_member(tmp_path, capsys, tiny_bank_arrays, case, expect):
+    arrays = dict(tiny_bank_arrays)
+    if case == "object":
+        arrays["disp"] = np.array([object()], dtype=object)
+    elif case.startswith("no-"):
+        del arrays[case[3:]]
+    elif case == "version-abc":
+        arrays["format_version"] = np.array("abc")
+    elif case == "json-bad":
+        arrays["json"] = np.array("{not json")
+    elif case == "json-list":
+        arrays["json"] = np.array("[1, 2]")
+    elif case == "fapu-3":
+        arrays["fapu"] = arrays["fapu"][:3]
+    elif case == "fp-float":
+        arrays["fp_vertex"] = arrays["fp_vertex"].astype(float)
+    elif case == "fapu-nan":
+        arrays["fapu"] = np.array([np.nan] * 5)
+    elif case == "fapu-zero":
+        arrays["fapu"] = np.zeros(5)
+    path = tmp_path / "bank.npz"
+    np.savez(path, **arrays)
+    for argv in (["bank", "info", str(path)], [SMILE, "-o", str(tmp_path / "c.mp4"), "--bank", str(path), "-q"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "bank.npz" in err[0] and expect in err[0], err
+    assert not (tmp_path / "c.mp4").exists()

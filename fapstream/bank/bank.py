@@ -182,38 +182,70 @@ class Bank:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Bank":
-        """Read a bank file, checking its format, version and array shapes."""
+        """Read a bank file, checking its format, version, members, dtypes and shapes before using any of it.
+
+        The archive is untrusted: every member's header is checked against its real size before anything is
+        decompressed (:mod:`fapstream.util.npzio`), and each problem is one BankError naming file and member."""
+        from ..errors import FapstreamError
+        from ..util.npzio import Npz
+
         path = os.fspath(path)
+        if not os.path.isfile(path):
+            raise BankError(f"{path}: no such bank file")
         try:
-            z = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise BankError(f"{path}: no such bank file") from None
-        except Exception as e:
-            raise BankError(f"{path}: not a readable bank file ({e})") from None
-        with z:
-            if "format" not in z or str(z["format"]) != FORMAT:
-                raise BankError(f"{path}: not a fapstream bank (no '{FORMAT}' marker)")
-            version = int(z["format_version"])
-            if version != FORMAT_VERSION:
-                raise BankError(f"{path}: bank format version {version}; this fapstream reads version "
-                                f"{FORMAT_VERSION} (rebuild it with `fapplay bank build`)")
-            extra = json.loads(str(z["json"]))
-            eyes = {s: z[f"eye_vertices_{s}"] for s in ("L", "R") if f"eye_vertices_{s}" in z}
-            centres = {s: z[f"eye_centre_{s}"] for s in eyes}
-            pivot = z["pivot"]
-            keys = [str(k) for k in z["select_keys"]]
-            bank = cls(
-                name=str(z["name"]), neutral=z["neutral"], faces=z["faces"],
-                labels=tuple(str(x) for x in z["labels"]), disp=z["disp"],
-                fp_ids=tuple(str(x) for x in z["fp_ids"]), fp_vertex=z["fp_vertex"],
-                fapu=Fapu(*(float(x) for x in z["fapu"])), regions=z["regions"],
-                region_names=tuple(str(x) for x in z["region_names"]), face_part=z["face_part"],
-                part_names=tuple(str(x) for x in z["part_names"]), eye_vertices=eyes, eye_centres=centres,
-                pivot=None if np.isnan(pivot).any() else pivot, skin_vertices=z["skin_vertices"],
-                select={k: z["select_weights"][i] for i, k in enumerate(keys)},
-                recipes=extra.get("recipes", {}), units=str(z["units"]), meta=extra.get("meta", {}),
-            )
-        return bank.check(path)
+            with Npz(path, "bank file") as z:
+                return cls._from_archive(z, path).check(path)
+        except BankError:
+            raise
+        except FapstreamError as e:
+            raise BankError(str(e).replace("not a readable .npz bank file", "not a readable bank file")) from None
+
+    @classmethod
+    def _from_archive(cls, z, path: str) -> "Bank":
+        def text(name, ndim=0):
+            a = z.array(name, kinds="U", ndim=ndim)
+            return str(a) if ndim == 0 else tuple(str(x) for x in a)
+
+        if "format" not in z or z.member("format").dtype.kind != "U" or text("format") != FORMAT:
+            raise BankError(f"{path}: not a fapstream bank (no '{FORMAT}' marker)")
+        version = int(z.array("format_version", kinds="iu", shape=()))
+        if version != FORMAT_VERSION:
+            raise BankError(f"{path}: bank format version {version}; this fapstream reads version "
+                            f"{FORMAT_VERSION} (rebuild it with `fapplay bank build`)")
+        try:
+            extra = json.loads(text("json"))
+        except ValueError as e:
+            raise z.error("json", f"is not valid JSON ({str(e)[:80]})") from None
+        if not isinstance(extra, dict) or not isinstance(extra.get("recipes", {}), dict) \
+                or not isinstance(extra.get("meta", {}), dict):
+            raise z.error("json", "expected a JSON object with 'recipes' and 'meta' objects")
+        neutral = z.array("neutral", kinds="f", shape=(None, 3), finite=True)
+        V = len(neutral)
+        labels = text("labels", 1)
+        K = len(labels)
+        fp_ids = text("fp_ids", 1)
+        eyes, centres = {}, {}
+        for s in ("L", "R"):
+            if f"eye_vertices_{s}" in z:
+                eyes[s] = z.array(f"eye_vertices_{s}", kinds="iu", ndim=1)
+                centres[s] = z.array(f"eye_centre_{s}", kinds="f", shape=(3,), finite=True)
+        keys = text("select_keys", 1)
+        weights = z.array("select_weights", kinds="f", shape=(len(keys), K), finite=True)
+        pivot = z.array("pivot", kinds="f", shape=(3,))
+        region_names = text("region_names", 1)
+        return cls(
+            name=text("name"), neutral=neutral, faces=z.array("faces", kinds="iu", shape=(None, 3)),
+            labels=labels, disp=z.array("disp", kinds="f", shape=(K, V, 3), finite=True),
+            fp_ids=fp_ids, fp_vertex=z.array("fp_vertex", kinds="iu", shape=(len(fp_ids),)),
+            fapu=Fapu(*(float(x) for x in z.array("fapu", kinds="f", shape=(5,), finite=True))),
+            regions=z.array("regions", kinds="f", shape=(V, len(region_names)), finite=True),
+            region_names=region_names, face_part=z.array("face_part", kinds="iu", ndim=1),
+            part_names=text("part_names", 1), eye_vertices=eyes, eye_centres=centres,
+            pivot=None if np.isnan(pivot).any() else pivot,
+            skin_vertices=z.array("skin_vertices", kinds="iu", ndim=1),
+            select={k: weights[i] for i, k in enumerate(keys)},
+            recipes=extra.get("recipes", {}), units=text("units"), meta=extra.get("meta", {}),
+        )
 
     def check(self, where: str | None = None) -> "Bank":
         """Validate shapes and values; raise BankError naming the problem."""
@@ -236,6 +268,18 @@ class Bank:
         need(np.isfinite(self.neutral).all() and np.isfinite(self.disp).all(), "non-finite coordinates")
         if self.face_part is not None:
             need(self.face_part.shape == (len(self.faces),), "face_part must be (T,)")
+            need(self.face_part.size == 0 or (self.face_part.min() >= 0 and self.face_part.max() < len(self.part_names)),
+                 "face_part names a part that part_names does not list")
+        need(np.isfinite(self.regions).all(), "non-finite region weights")
+        fapu = (self.fapu.ES0, self.fapu.IRISD0, self.fapu.ENS0, self.fapu.MNS0, self.fapu.MW0)
+        need(all(np.isfinite(x) and x > 0 for x in fapu), f"FAPU distances must be finite and positive, got {fapu}")
+        need(self.pivot is None or np.isfinite(self.pivot).all(), "non-finite head pivot")
+        for side, idx in self.eye_vertices.items():
+            need(idx.size == 0 or (idx.min() >= 0 and idx.max() < V), f"eye {side} vertex index out of range")
+            need(np.isfinite(self.eye_centres[side]).all(), f"non-finite eye {side} centre")
+        if self.skin_vertices is not None:
+            sv = np.asarray(self.skin_vertices)
+            need(sv.size == 0 or (sv.min() >= 0 and sv.max() < V), "skin vertex index out of range")
         for k, v in self.select.items():
             need(v.shape == (K,), f"select[{k}] must be ({K},)")
         return self

@@ -17,14 +17,48 @@ Logs go to the ``fapstream.render`` logger.
 May import: :mod:`fapstream.errors` and :mod:`fapstream.util` only: the renderer knows meshes, not faces.
 """
 
-from .camera import CameraView, resolve_camera
-from .clip import ArraySource, ClipResult, FrameSource, render_clip, resolve_workers
-from .gl import resolve_platform, select_platform, selected_platform
-from .materials import DEFAULT_MATERIALS, Material, material_for
-from .normals import VertexNormals
-from .renderer import Renderer
-from .settings import CameraSettings, RenderSettings, check_size
-from .video import FrameWriter, MediaInfo, open_writer, probe_media, read_video_frames, save_png
+# submodules load when a name is first used, so importing one piece (the GL choices, the settings) does not
+# import the renderer, its sparse normals and the writers
+_EXPORTS = {
+    'ArraySource': 'clip',
+    'CameraSettings': 'settings',
+    'CameraView': 'camera',
+    'ClipResult': 'clip',
+    'DEFAULT_MATERIALS': 'materials',
+    'FrameSource': 'clip',
+    'FrameWriter': 'video',
+    'Material': 'materials',
+    'MediaInfo': 'video',
+    'RenderSettings': 'settings',
+    'Renderer': 'renderer',
+    'VertexNormals': 'normals',
+    'check_size': 'settings',
+    'material_for': 'materials',
+    'open_writer': 'video',
+    'probe_media': 'video',
+    'read_video_frames': 'video',
+    'render_clip': 'clip',
+    'resolve_camera': 'camera',
+    'resolve_platform': 'gl',
+    'resolve_workers': 'clip',
+    'save_png': 'video',
+    'select_platform': 'gl',
+    'selected_platform': 'gl',
+}
+
+
+
+def __getattr__(name: str):
+    """The exported name, imported from its submodule on first use."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "ArraySource", "CameraSettings", "CameraView", "ClipResult", "DEFAULT_MATERIALS", "FrameSource", "FrameWriter",

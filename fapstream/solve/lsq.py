@@ -12,7 +12,6 @@ diagonal of A^T A so it is unit-free; it pins entries a region's rows leave unde
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from .base import Param, Problem, Solver, register
 
@@ -50,6 +49,8 @@ class NNLSSolver(Solver):
         super().__init__(bank, seed=seed, regions=regions)
 
     def _solve(self, prob: Problem):
+        from scipy.optimize import lsq_linear  # here, not at import: listing the solvers must stay cheap
+
         Q, c, e0 = normal_equations(prob, self.ridge, self.smooth, self.prev)
         K = self.bank.K
         out = np.zeros((self.R, K))

@@ -7,7 +7,6 @@ knows nothing of cheeks or folds (and from FAP-only components it is often worse
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import RBFInterpolator
 
 from .base import Param, Problem, Solver, register
 
@@ -33,6 +32,8 @@ class RBFSolver(Solver):
 
     def _operator(self, fps: np.ndarray) -> np.ndarray:
         """(V', n) linear map from n FP values to the moving vertices (cached per FP set)."""
+        from scipy.interpolate import RBFInterpolator  # here, not at import: listing the solvers must stay cheap
+
         key = fps.tobytes()
         op = self._maps.get(key)
         if op is None:

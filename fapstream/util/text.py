@@ -32,10 +32,21 @@ def short_repr(value: Any, limit: int = SHOWN_CHARS) -> str:
 
 
 def shorten(text: Any, limit: int = SHOWN_CHARS) -> str:
-    """Text (a YAML key, a path) cut to ``limit`` characters with ``...``; other values as :func:`short_repr`."""
+    """Text (a YAML key, a path) cut to ``limit`` characters with ``...``, control characters escaped; other
+    values as :func:`short_repr`."""
     if not isinstance(text, str):
         return short_repr(text, limit)
+    text = one_line(text[: limit + 1])
     return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
+
+
+# characters that end or break a line on a terminal; a message shows them escaped, so it stays one line
+_LINE_BREAKERS = {c: repr(chr(c))[1:-1] for c in (*range(0, 32), 127, 0x85, 0x2028, 0x2029)}
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x00``)."""
+    return text.translate(_LINE_BREAKERS)
 
 
 def _pieces(value: Any, active: set, limit: int) -> Iterator[str]:
