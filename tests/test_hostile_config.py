@@ -7,7 +7,6 @@ CPU seconds), and the test asserts the project's error, not a kill."""
 from __future__ import annotations
 
 import subprocess
-import sys
 import textwrap
 from pathlib import Path
 

@@ -7,9 +7,7 @@ from __future__ import annotations
 
 import io
 import math
-import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest

@@ -1,13 +1,11 @@
 """Hostile outputs and numbers: targets that are folders, manifests that cannot be written, leftovers of killed
 runs, out-of-range numbers from flags, YAML and Python, and the CLI's last-resort handler."""
 
-import json
 import os
 import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
