@@ -75,3 +75,29 @@ def test_thrust_travels_in_the_frame_targets(bank):
     t = conv(FapFrame.from_values(0, {27: 100, 28: -50}))
     es = bank.fapu.unit("ES")
     np.testing.assert_allclose(t.thrust, [100 * es, -50 * es])
+
+
+def test_a_failing_solve_is_the_error_reported_when_render_processes_wait_for_it(tmp_path, bank, monkeypatch):
+    from fapstream.pipeline import prepare as prepare_module
+    from fapstream.pipeline.play import play
+
+    def broken(*a, **k):
+        raise FapstreamError("smile.fap:40: the solve broke here")
+
+    monkeypatch.setattr(prepare_module, "solve_into", broken)
+    out = tmp_path / "c.mp4"
+    with pytest.raises(FapstreamError, match="the solve broke here"):
+        play(SMILE, out, PlayOptions(size=(64, 48), workers=2), bank=bank)
+    assert not out.exists()
+
+
+def test_a_renderer_stops_waiting_when_the_solving_process_is_gone(tmp_path, bank):
+    import subprocess
+    import sys
+
+    p = prepare(SMILE, PlayOptions(frames=(0, 10)), bank=bank, render=False)
+    stream = p.new_stream(str(tmp_path), shared=True)
+    stream.owner = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                                      text=True).stdout)  # a process that has exited
+    with pytest.raises(FapstreamError, match="solving the stream is gone"):
+        p.source(stream).positions(0)

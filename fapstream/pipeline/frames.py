@@ -59,6 +59,7 @@ class SolvedStream:
     solver: str
     solver_options: dict
     solved: object | None = field(default=None, repr=False)  # multiprocessing Value('q') or None = all solved
+    owner: int = field(default_factory=os.getpid)  # the solving process: a waiting renderer stops if it is gone
 
     def records(self, mode: str = "r") -> np.memmap:
         """The records as a memory map (F,) of :func:`record_dtype`."""
@@ -70,6 +71,7 @@ class SolvedStream:
         c = self.solved
         if c is None:
             return
+        waited = 0.0
         while True:
             n = c.value
             if n > i:
@@ -77,6 +79,21 @@ class SolvedStream:
             if n == FAILED:
                 raise FapstreamError("the stream's solve failed before this frame (see the error above)")
             time.sleep(poll_s)
+            waited += poll_s
+            if waited >= 0.5:  # a killed solver cannot mark the stream failed: a renderer must not wait forever
+                waited = 0.0
+                if not _alive(self.owner):
+                    raise FapstreamError("the process solving the stream is gone")
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[int, str]:

@@ -23,6 +23,7 @@ from ..errors import ConfigError
 from ..render.clip import terminate_raises
 from ..util.atomic import check_writable_folder, temporary_run_folder
 from ..util.jsonio import write_json
+from .frames import FAILED
 from .options import PlayOptions
 from .outputs import output_for
 from .prepare import Prepared, prepare, report_warnings
@@ -60,6 +61,8 @@ class _Solving:
             prepared.solve_into(stream, progress=progress, cancelled=lambda: self.cancelled)
         except BaseException as e:  # reported by finish() in the main thread
             self.error = e
+            if stream.solved is not None:  # whatever failed (opening the file too), waiting renderers must stop
+                stream.solved.value = FAILED
         self.seconds = time.perf_counter() - t0
 
     def start(self) -> "_Solving":
@@ -75,12 +78,13 @@ class _Solving:
             raise self.error
 
     def finish(self, failed: bool = False) -> None:
-        """Wait for the solve; raise its error (unless the render already failed)."""
+        """Wait for the solve (cancelled when the render already failed) and raise its error: when the solve
+        failed, renderers waiting for its frames failed because of it, so its error is the one to report."""
         if failed:
             self.cancelled = True
         if self._started:
             self._thread.join()
-        if self.error is not None and not failed:
+        if self.error is not None:
             raise self.error
 
 
