@@ -28,6 +28,7 @@ from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import FAPS
 from ..mpeg4.motion import THRUST_FAPS, FapToMotion, FrameTargets
 from ..solve.base import Solver, make_solver
+from ..util.atomic import process_alive
 
 log = logging.getLogger(__name__)
 
@@ -82,18 +83,8 @@ class SolvedStream:
             waited += poll_s
             if waited >= 0.5:  # a killed solver cannot mark the stream failed: a renderer must not wait forever
                 waited = 0.0
-                if not _alive(self.owner):
+                if not process_alive(self.owner):
                     raise FapstreamError("the process solving the stream is gone")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[int, str]:

@@ -30,7 +30,8 @@ def temp_path_for(target: str | os.PathLike) -> str:
     return os.path.join(folder, f".{stem}.part-{os.getpid()}-{secrets.token_hex(3)}{ext}")
 
 
-def _alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """True while process ``pid`` exists (this one, or another's we may not signal)."""
     if pid == os.getpid():
         return True
     try:
@@ -49,7 +50,7 @@ def remove_leftovers(target: str | os.PathLike) -> list[str]:
     removed = []
     for path in glob.glob(os.path.join(glob.escape(folder), f".{glob.escape(stem)}.part-*")):
         m = _PART.search(os.path.basename(path))
-        if m is None or _alive(int(m.group(1))):
+        if m is None or process_alive(int(m.group(1))):
             continue
         with contextlib.suppress(OSError):
             if os.path.isdir(path) and not os.path.islink(path):
@@ -101,7 +102,7 @@ def run_folder(kind: str = "run") -> str:
     base = tempfile.gettempdir()
     for path in glob.glob(os.path.join(base, f"{RUN_PREFIX}*")):
         m = re.match(rf"{RUN_PREFIX}(\d+)-", os.path.basename(path))
-        if m and not _alive(int(m.group(1))):
+        if m and not process_alive(int(m.group(1))):
             shutil.rmtree(path, ignore_errors=True)
     return tempfile.mkdtemp(prefix=f"{RUN_PREFIX}{os.getpid()}-{kind}-")
 
