@@ -194,8 +194,11 @@ def test_a_50_mb_batch_file_of_531916_jobs_is_refused_at_once(tmp_path):
     p = tmp_path / "jobs.yaml"
     job = f"  - {{input: {SMILE}, output: out/j.mp4}}\n"
     n = (50 << 20) // len(job)
-    p.write_text("jobs:\n" + job * n)
-    line = MAX_BYTES // len(job) + 2  # the line the limit falls on
+    head = "jobs:\n"
+    p.write_text(head + job * n)
+    # the line the limit falls on: the reader reads MAX_BYTES + 1 bytes and counts their newlines (the job
+    # line's length depends on where the checkout is)
+    line = (MAX_BYTES + 1 - len(head)) // len(job) + 2
     assert_one_line_error(fapplay("batch", p), p, line, "expected a YAML file of at most 16 MiB, found 50")
 
 
