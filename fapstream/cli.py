@@ -127,13 +127,17 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print JSON (stable keys: vertices, faces, labels, fp, fapu, ...)")
     _add_verbosity(i)
     i.set_defaults(run=_bank_info)
-    v = bsub.add_parser("preview", help="render a labelled contact sheet of every bank entry")
+    v = bsub.add_parser("preview", help="render a labelled contact sheet of every bank entry (or, with --regions, "
+                        "the region layouts)")
     v.add_argument("bank", help=BANK_HELP)
     v.add_argument("-o", "--output", required=True, help="PNG to write")
     v.add_argument("--cell", default="256x320", help="size of one cell, WxH (multiples of 16; default 256x320)")
     v.add_argument("--columns", type=int, default=8, help="cells per row (default 8)")
     v.add_argument("--yaw", type=float, default=0.0, help="camera yaw in degrees (35 for a 3/4 view)")
     v.add_argument("--gl", default="auto", choices=GL_CHOICES, help="OpenGL platform")
+    v.add_argument("--regions", nargs="?", const="all", default=None, metavar="LAYOUTS",
+                   help="draw the region layouts on the neutral face instead (all, or a comma list of 4, 8, learned; "
+                        "what --solver-option regions=... picks)")
     _add_verbosity(v)
     v.set_defaults(run=_bank_preview)
     from .gltf.targets import LAYOUTS, SPLIT
@@ -147,6 +151,9 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
     e.add_argument("--targets", default=SPLIT, choices=LAYOUTS,
                    help="split: one target per entry and face region (what region solvers animate; the default); "
                         "whole: one per entry (for artists; plays whole-face solutions only)")
+    e.add_argument("--regions", default="auto", metavar="LAYOUT",
+                   help="the region layout split targets use: auto (what the default solver plays on this bank, so "
+                        "its clips play on the export), or a layout name (4, 6, 8, learned), as --solver-option regions")
     _add_verbosity(e)
     e.set_defaults(run=_bank_export)
     return p
@@ -157,7 +164,11 @@ def _bank_export(args) -> int:
     from .util.atomic import check_writable_folder
 
     check_writable_folder(args.output)  # before loading (or building) the bank
+    from .solve.base import region_layout
+
     bank = _load_bank(args.bank)
+    layout = region_layout(bank, args.regions)  # None (a rig bank's auto): the bank file's own quadrants
+    bank = bank.with_layout(layout) if layout is not None else bank
     size = write_gltf(args.output, bank, layout=args.targets, extras={"bank_spec": args.bank})
     _say(args, f"wrote {args.output}: {bank.K} entries as {args.targets} morph targets, {bank.V} vertices, "
                f"{size / 1e6:.1f} MB")
@@ -200,11 +211,30 @@ def _bank_preview(args) -> int:
 
     from .util.atomic import check_writable_folder
 
+    if args.regions is not None:
+        return _regions_preview(args)
     w, h = _flag(parse_size, args.cell, "--cell")
     check_writable_folder(args.output)  # before rendering every entry
     bank = _load_bank(args.bank)
     contact_sheet(bank, args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
     _say(args, f"wrote {args.output}: {bank.K} entries")
+    return 0
+
+
+def _regions_preview(args) -> int:
+    from .bank.layouts import layout_names
+    from .bank.preview import regions_picture
+    from .util.atomic import check_writable_folder
+
+    known = layout_names()
+    names = known if args.regions == "all" else [n.strip() for n in args.regions.split(",") if n.strip()]
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        raise ConfigError(f"--regions {args.regions}: expected all or a comma list of {', '.join(known)}")
+    check_writable_folder(args.output)
+    bank = _load_bank(args.bank)
+    regions_picture(bank, args.output, names)
+    _say(args, f"wrote {args.output}: region layouts {', '.join(names)}")
     return 0
 
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env python
-"""Solver speed side by side on one core: frames/s of the fast weight-space GAs, the literal
-mesh-averaging paper GA, and the baselines, on the same FAP-encoded targets.
+"""Solver speed side by side on one core: frames/s of the fast weight-space GAs (the default, with its residual
+step, beside the default before it), the literal mesh-averaging paper GA, and the baselines, on the same
+FAP-encoded targets.
 
 Usage: python scripts/bench_solvers.py [--frames N] [--bank default --bank ict:PATH ...]
 """
@@ -25,13 +26,14 @@ from fapstream.solve.reference import literal_paper_ga  # noqa: E402
 
 
 def targets(bank, n, seed=0):
-    """n FAP-encoded targets of random sparse blends of the bank."""
+    """n FAP-encoded targets of random sparse blends of the bank, one weight in three negative (so no bounded
+    blend reproduces them and the residual step has work to do)."""
     rng = np.random.default_rng(seed)
     conv, enc = FapToMotion(bank.fp_ids, bank.fapu), FapEncoder(bank, rotations=False)
     out = []
     for i in range(n):
         w = np.zeros(bank.K)
-        w[rng.choice(bank.K, 3, replace=False)] = rng.uniform(0.3, 0.9, 3)
+        w[rng.choice(bank.K, 3, replace=False)] = rng.uniform(0.3, 0.9, 3) * [1, 1, -0.5]
         out.append(fap_targets(bank, conv, enc, i, bank.displacement(w)))
     return out
 
@@ -60,10 +62,19 @@ def main() -> None:
         print(f"bank {spec}: K={bank.K}, V={bank.V}, {len(tg)} frames, ~{int(np.mean([t.mask.sum() for t in tg]))} "
               "constrained components")
         rows = []
-        for name, opts in (("ga", {}), ("ga", {"regions": "off"}), ("ga-paper", {}), ("nnls", {}), ("rbf", {})):
+        for name, opts in (("ga", {}), ("ga", {"residual": "off"}), ("ga", {"regions": "off"}), ("ga-paper", {}),
+                           ("nnls", {}), ("rbf", {})):
             s = make_solver(name, bank, seed=0, **opts)
-            label = name + ("".join(f" {k}={v}" for k, v in opts.items()) or f" (regions {'on' if s.regions else 'off'})")
+            label = name + ("".join(f" {k}={v}" for k, v in opts.items()) or
+                            f" (regions {s.layout if s.regions else 'off'}, residual "
+                            f"{s.residual_step.mode if s.residual_step else 'off'})")
+            if name == "ga" and opts == {"residual": "off"}:
+                label += " (the default before the residual step)"
             rows.append((label, rate(s.solve, tg, repeat=3)))
+            if name == "ga" and not opts and s.residual_step is not None and s.residual_step.adds_field:
+                coef = next(c for c in (s.solve(t).coef for t in tg) if c is not None)
+                rows.append(("  its smooth field made into vertices (render side, per frame)", rate(lambda c: s.field(c, np.float32),
+                                                                             [coef] * 50, repeat=3)))
         paper = make_solver("ga-paper", bank, seed=0)
 
         def literal(t):
@@ -72,10 +83,10 @@ def main() -> None:
 
         lit = rate(literal, tg[: max(3, args.frames // 20)])
         rows.append(("ga-paper literal (whole meshes)", lit))
-        fast = dict(rows)["ga-paper (regions on)"]
-        print(f"{'solver':<34} {'frames/s':>10} {'ms/frame':>9}")
+        fast = dict(rows)["ga-paper (regions 4, residual off)"]
+        print(f"{'solver':<62} {'frames/s':>10} {'ms/frame':>9}")
         for label, r in rows:
-            print(f"{label:<34} {r:>10.0f} {1000 / r:>9.3f}")
+            print(f"{label:<62} {r:>10.0f} {1000 / r:>9.3f}")
         print(f"fast ga-paper / literal = {fast / lit:.0f}x\n")
 
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env python
-"""Regenerate the pictures in docs/img (bank contact sheets, a still of a played sample), as small
-palette PNGs. Usage: python scripts/make_docs_images.py (the ICT sheet needs ../shared)."""
+"""Regenerate the pictures in docs/img (bank contact sheets, region layouts, stills of played samples), as
+small palette PNGs. Usage: python scripts/make_docs_images.py (the ICT sheet needs ../shared)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ def shrink(src: str, dst: Path) -> None:
 
 def main() -> None:
     """Render and write every picture."""
-    from fapstream.bank.preview import contact_sheet
+    from fapstream.bank.preview import contact_sheet, regions_picture
     from fapstream.bank.sources import load_bank
     from fapstream.pipeline.play import PlayOptions, play
 
@@ -38,9 +38,14 @@ def main() -> None:
                 "viseme_ou", "smirk_left", "wink_left", "sneer_right"]
         contact_sheet(bank, t, cell=(128, 160), columns=6, yaw=35, labels=pick)
         shrink(t, OUT / "bank_default_34.png")
+        regions_picture(bank, t)  # what `fapplay bank preview default --regions` draws
+        shrink(t, OUT / "regions_default.png")
         if (ICT / "generic_neutral_mesh.obj").is_file():
-            contact_sheet(load_bank(f"ict:{ICT}"), t, cell=(128, 160), columns=8)
+            ict = load_bank(f"ict:{ICT}")
+            contact_sheet(ict, t, cell=(128, 160), columns=8)
             shrink(t, OUT / "bank_ict.png")
+            regions_picture(ict, t)
+            shrink(t, OUT / "regions_ict.png")
         for name, frame in (("smile", 40), ("blink_turn", 50), ("surprise", 30)):
             p = os.path.join(tmp, f"{name}.png")
             play(ROOT / "samples" / f"{name}.fap", p, PlayOptions(size=(320, 240), frames=(frame, frame + 1)))

@@ -20,6 +20,7 @@ from fapstream.gltf.targets import SPLIT, WHOLE, target_layout
 from fapstream.gltf.writer import Animation, write_gltf
 from fapstream.pipeline.options import PlayOptions
 from fapstream.pipeline.play import play
+from fapstream.solve.base import region_layout
 from gltf_validator import validate, validator_missing
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -141,8 +142,8 @@ def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
     play(SAMPLES / "smile.fap", glb, PlayOptions(seed=3, keyframes="step"))
     g = GltfFile(glb).gltf
     names = g.meshes[0].extras["targetNames"]
-    layout = target_layout(head, SPLIT)
-    assert names == list(layout.names) and all("@" in n for n in names)
+    layout = target_layout(head.with_layout(region_layout(head, "auto")), SPLIT)  # what the default solver plays
+    assert names == list(layout.names) and all("@" in n for n in names) and "joy_high@brow_left" in names
     assert len(g.meshes[0].primitives[0].targets) == len(names)
     assert {m.name for m in g.materials} >= {"skin", "lips", "iris", "teeth"} and "cornea" not in {m.name for m in g.materials}
     extras = g.asset.extras["fapstream"]

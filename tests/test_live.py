@@ -82,8 +82,10 @@ def test_ingested_frames_arrive_in_order_and_make_the_players_meshes(tmp_path, c
     assert [m["source_frame"] for m in frames] == [f.number for f in read_fap(fap).frames]
     assert hello["type"] == "hello" and len(hello["targets"]) == len(hello["target_names"])
     meshes = tmp_path / "m.npz"
-    play(fap, None, PlayOptions(seed=5, video=False, export_meshes=str(meshes)))
-    bank = load_bank("default")
+    # the viewer's frames are bank weights, so the server's residual step stays in the bank's span
+    # (residual=auto there is bank); the player's default adds the smooth field on top
+    play(fap, None, PlayOptions(seed=5, video=False, export_meshes=str(meshes), solver_options={"residual": "bank"}))
+    bank = load_bank("default").with_layout(hello["layout"])  # the layout the server's weights blend with
     size = float(np.ptp(bank.neutral[bank.skin_vertices], axis=0).max())
     with np.load(meshes) as z:
         ref = z["positions"]

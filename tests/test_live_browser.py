@@ -90,6 +90,7 @@ class Pusher(threading.Thread):
         self.last = passes * len(self.messages) - 1  # the server's number of the last frame (a new server)
         self.base = base_url.rstrip("/")
         self.fps = fps
+        self.hello: dict | None = None  # the server's hello, once connected
         self.frames: dict[int, dict] = {}
         self.latest: dict | None = None
         self.error: BaseException | None = None
@@ -109,7 +110,7 @@ class Pusher(threading.Thread):
         ws_url = self.base.replace("http://", "ws://")
         async with aiohttp.ClientSession() as session:
             async with session.ws_connect(f"{ws_url}/ws") as viewer, session.ws_connect(f"{ws_url}/ingest") as ingest:
-                hello = await viewer.receive_json(timeout=10)
+                hello = self.hello = await viewer.receive_json(timeout=10)
                 assert hello["type"] == "hello", hello
                 done = asyncio.Event()
 
@@ -206,7 +207,8 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
             context.close()
         paused_msg = pusher.frames.get(paused)
         assert paused_msg is not None, f"the /ws client missed frame {paused}"
-        ours_paused, ours_last = r.render(_mesh(bank, paused_msg)), r.render(_mesh(bank, last))
+        view = bank.with_layout(pusher.hello["layout"])  # the layout the server's weights blend with
+        ours_paused, ours_last = r.render(_mesh(view, paused_msg)), r.render(_mesh(view, last))
         rest = r.render(bank.neutral)
 
     score_last = _compare(ours_last, last_img, f"last frame {last['frame']}", log)

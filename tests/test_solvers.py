@@ -160,7 +160,8 @@ def test_ga_matches_bounded_least_squares(keybank, rigbank):
     for bank in (keybank, rigbank):
         for seed in range(4):
             tgt, true = targets_for(bank, random_blend(bank, seed), noise=0.02, seed=seed)
-            ga, ls = make_solver("ga", bank, seed=seed), make_solver("nnls", bank)
+            # the same residual step after each blend (ga's default; nnls, a baseline, has it off by default)
+            ga, ls = make_solver("ga", bank, seed=seed), make_solver("nnls", bank, residual="auto")
             dg = ga.positions(ga.solve(tgt)) - bank.neutral
             dl = ls.positions(ls.solve(tgt)) - bank.neutral
             scale = np.linalg.norm(true, axis=1).mean()

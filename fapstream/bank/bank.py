@@ -1,5 +1,6 @@
 """The expression bank: neutral + K key expressions with one topology, an FP map, FAPU and the four
-solving regions: everything a solve and a render need, in one versioned ``.npz`` file.
+solving regions: everything a solve and a render need, in one versioned ``.npz`` file. Other region
+layouts (:mod:`.layouts`) are computed from it on demand: :meth:`Bank.with_layout`.
 
 A bank entry is a displacement from the neutral face. A solution is a weight vector over the K
 entries (one per region, blended by the soft region weights); the mesh is formed only when needed.
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..util.atomic import atomic_path
-from ..errors import BankError
+from ..errors import BankError, ConfigError
 from ..mpeg4.fapu import Fapu, fapu_from_points
 from .recipes import RIG, Recipes, check_resolvable, load_recipes, resolve
 from .regions import REGION_NAMES, region_weights
@@ -85,6 +86,40 @@ class Bank:
         return self.regions[self.fp_vertex].astype(np.float64)
 
     @property
+    def layout(self) -> str:
+        """Name of the region layout held in ``regions`` (:mod:`.layouts`; ``4``, the quadrants, unless made by
+        :meth:`with_layout`)."""
+        return str(self.meta.get("layout", "4"))
+
+    def with_layout(self, name: str) -> "Bank":
+        """This bank with region layout ``name`` in ``regions``/``region_names`` (arrays shared; computed once,
+        then cached on this bank). Solutions with R > 1 blend with the layout of the bank they are given to."""
+        name = str(name)
+        if name == self.layout:
+            return self
+        views = self.__dict__.setdefault("_layout_views", {self.layout: self})
+        if name not in views:
+            import dataclasses
+
+            data = self.layout_data(name)
+            view = dataclasses.replace(self, regions=data.weights, region_names=data.names,
+                                       meta={**self.meta, "layout": name})
+            view.__dict__["_layout_views"] = views  # every view of this bank shares the layouts computed so far
+            view.__dict__["_layout_data"] = self.__dict__["_layout_data"]
+            views[name] = view
+        return views[name]
+
+    def layout_data(self, name: str):
+        """The :class:`~fapstream.bank.layouts.LayoutData` of layout ``name`` (weights, names, fit windows), cached."""
+        from .layouts import layout_data
+
+        cache = self.__dict__.setdefault("_layout_data", {})
+        name = str(name)
+        if name not in cache:
+            cache[name] = layout_data(self, name)
+        return cache[name]
+
+    @property
     def head_pivot(self) -> np.ndarray:
         """(3,) the centre of head rotation (the rig's pivot, else the mesh centre)."""
         return np.asarray(self.pivot, float) if self.pivot is not None else self.neutral.mean(axis=0)
@@ -131,6 +166,10 @@ class Bank:
         w = np.asarray(weights, np.float64)
         if w.ndim == 1:
             w = w[None]
+        if w.ndim != 2 or w.shape[1] != self.K or (w.shape[0] > 1 and w.shape[0] != self.regions.shape[1]):
+            raise ValueError(f"weights {w.shape}: expected (K,), (1, K) or (R, K) with K = {self.K} and the "
+                             f"{self.regions.shape[1]} regions of layout {self.layout} (a solution of another layout "
+                             "blends on bank.with_layout(name))")
         used = np.flatnonzero(np.any(w != 0, axis=0)).astype(np.int64, copy=False)
         out_type = np.dtype(dtype)
         run_type = out_type if out_type in (np.float32, np.float64) else np.dtype(np.float64)
@@ -169,6 +208,11 @@ class Bank:
             "select_weights": np.array([self.select[k] for k in self.select], np.float64).reshape(len(self.select), self.K),
             "json": np.array(json.dumps({"recipes": self.recipes, "meta": self.meta})),
         }
+        for name, data in self.__dict__.get("_layout_data", {}).items():
+            if name != self.layout:  # the bank's own layout is `regions`
+                arrays[f"layout_{name}_weights"] = data.weights.astype(np.float32)
+                arrays[f"layout_{name}_names"] = np.array(data.names, dtype=str)
+                arrays[f"layout_{name}_fit"] = data.fit.astype(np.float64)
         for side in ("L", "R"):
             if side in self.eye_vertices:
                 arrays[f"eye_vertices_{side}"] = np.asarray(self.eye_vertices[side], np.int64)
@@ -233,7 +277,7 @@ class Bank:
         weights = z.array("select_weights", kinds="f", shape=(len(keys), K), finite=True)
         pivot = z.array("pivot", kinds="f", shape=(3,))
         region_names = text("region_names", 1)
-        return cls(
+        bank = cls(
             name=text("name"), neutral=neutral, faces=z.array("faces", kinds="iu", shape=(None, 3)),
             labels=labels, disp=z.array("disp", kinds="f", shape=(K, V, 3), finite=True),
             fp_ids=fp_ids, fp_vertex=z.array("fp_vertex", kinds="iu", shape=(len(fp_ids),)),
@@ -246,6 +290,19 @@ class Bank:
             select={k: weights[i] for i, k in enumerate(keys)},
             recipes=extra.get("recipes", {}), units=text("units"), meta=extra.get("meta", {}),
         )
+        from .layouts import LayoutData
+
+        stored = {}  # region layouts computed when the bank was built: loaded rather than computed again
+        for member in sorted(m for m in z.members if m.startswith("layout_") and m.endswith("_weights")):
+            name = member[len("layout_"):-len("_weights")]
+            names = text(f"layout_{name}_names", 1)
+            stored[name] = LayoutData(name, z.array(member, kinds="f", shape=(V, len(names)), finite=True)
+                                      .astype(np.float32), names,
+                                      z.array(f"layout_{name}_fit", kinds="f", shape=(len(fp_ids), len(names)),
+                                              finite=True).astype(np.float64))
+        if stored:
+            bank.__dict__["_layout_data"] = stored
+        return bank
 
     def check(self, where: str | None = None) -> "Bank":
         """Validate shapes and values; raise BankError naming the problem."""
@@ -332,7 +389,15 @@ def build_bank(rig: Rig, recipes: Recipes | str | None = None, name: str | None 
         meta={"rig": rig.name, "kind": kind, "recipes": RIG if rig_bank else rec.source,
               "rig_meta": _jsonable(rig.meta)},
     )
-    return bank.check()
+    bank.check()
+    from .layouts import layout_names
+
+    for layout in layout_names():  # computed once here, stored in the bank file (Bank.save)
+        try:
+            bank.layout_data(layout)
+        except ConfigError:
+            pass  # a face this layout does not fit (too few FPs or moving vertices): asking for it says why
+    return bank
 
 
 def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool, disp: np.ndarray) -> dict[str, np.ndarray]:

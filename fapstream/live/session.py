@@ -38,12 +38,13 @@ def serve(source: str | None, options: PlayOptions | None = None, config: ServeC
         info = fap_info(src.detail, strict=opts.strict)  # a bad file fails here, with its line, before serving
         used, fps = info.faps_used, info.fps
     bank = load_bank(opts.bank)
-    live = LiveSolver(bank, make_solver(opts.solver, bank, seed=opts.seed, **opts.solver_options), opts.masked,
-                      used, fps)
+    # fields=False: a viewer gets bank weights, so the residual step stays in the bank's span
+    solver = make_solver(opts.solver, bank, seed=opts.seed, fields=False, **opts.solver_options)
+    live = LiveSolver(bank, solver, opts.masked, used, fps)
     with temporary_run_folder("serve") as tmp:
         recorder = Recorder(record, tmp, fps, opts) if record else None
         glb = os.path.join(tmp, "bank.glb")
-        write_gltf(glb, bank, layout=live.layout.layout, extras={"bank_spec": opts.bank, "live": True})
+        write_gltf(glb, live.bank, layout=live.layout.layout, extras={"bank_spec": opts.bank, "live": True})
         server = LiveServer(live, glb, config, recorder)
         try:
             asyncio.run(_run(server, src, loop, opts.strict, on_ready, stop, stdin))

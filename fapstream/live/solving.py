@@ -2,8 +2,8 @@
 
 Message formats (JSON text, one message per WebSocket frame):
 
-- ``hello`` (first message on ``/ws``): ``{"type": "hello", "bank", "labels": [K], "regions": [R],
-  "targets": [[k, r], ...]`` (for each morph target of ``/bank.glb`` in order: its entry and region row,
+- ``hello`` (first message on ``/ws``): ``{"type": "hello", "bank", "labels": [K], "regions": [R], "layout"
+  (the region layout's name, :mod:`fapstream.bank.layouts`; null for one whole-face blend), "targets": [[k, r], ...]`` (for each morph target of ``/bank.glb`` in order: its entry and region row,
   ``r = -1`` for a whole-entry target), ``"target_names", "joints": [names], "fps"}``;
 - ``frame``: ``{"type": "frame", "frame": n (the server's count from 0), "t": seconds, "source_frame":
   the sender's frame number, "weights": [R][K] (rounded to 1e-4), "head": [pitch, yaw, roll] radians,
@@ -33,16 +33,17 @@ class LiveSolver:
     """Solves frames in arrival order with one warm-started solver, and says what viewers need to know."""
 
     def __init__(self, bank: Bank, solver: Solver, masked: str = "zero", used=None, fps: float = 25.0):
-        if solver.adds_displacement:
-            raise ConfigError(f"the {solver.name} solver adds a displacement field per frame, which the viewer's "
-                              "morph targets cannot show; choose a bank solver (ga, ga-paper, nnls)")
-        self.bank = bank
+        if solver.adds_displacement or solver.adds_field:
+            what = f"the {solver.name} solver" if solver.adds_displacement else "residual=full"
+            raise ConfigError(f"{what} adds a displacement field per frame, which the viewer's morph targets cannot "
+                              "show; choose a bank solver (ga, ga-paper, nnls) with residual=auto or bank")
+        self.bank = solver.bank  # the bank with the solver's region layout: the targets the weights play on
         self.solver = solver
         self.fps = float(fps)
         # a file's FAP set is known before it plays; a live stream learns it as frames arrive
         self.learning = used is None
         self.conv = FapToMotion(bank.fp_ids, bank.fapu, masked=masked, used=() if used is None else used)
-        self.layout = target_layout(bank, SPLIT if solver.R > 1 else WHOLE)
+        self.layout = target_layout(self.bank, SPLIT if solver.R > 1 else WHOLE)
         self.skeleton = skeleton(bank)
         self._moving = [j for j in range(1, len(self.skeleton.names))]  # the root joint never turns
         self.count = 0
@@ -60,6 +61,7 @@ class LiveSolver:
         """The first message a viewer gets."""
         return {"type": "hello", "bank": self.bank.name, "labels": list(self.bank.labels),
                 "regions": list(self.bank.region_names) if self.solver.R > 1 else ["face"],
+                "layout": self.solver.layout if self.solver.R > 1 else None,
                 "targets": [[int(k), int(r)] for k, r in zip(self.layout.entry, self.layout.region)],
                 "target_names": list(self.layout.names), "joints": list(self.skeleton.names), "fps": self.fps}
 

@@ -2,7 +2,8 @@
 
 Solving is sequential (the GA warm-starts from the previous frame) and cheap; rendering is the
 bottleneck and runs in parallel. So frames are solved into a memory-mapped file of records (bank
-weights per region and the rigid pose, a few hundred bytes a frame), whatever the stream's length,
+weights per region, the residual field's coefficients and the rigid pose, a few kilobytes a frame),
+whatever the stream's length,
 and every renderer reads the frames it needs from it: peak memory does not grow with the clip.
 
 Solving and rendering overlap: :class:`SolvedStream` carries a counter of the frames solved so far,
@@ -35,13 +36,15 @@ log = logging.getLogger(__name__)
 FAILED = -1  # the solved-frame counter's value once the solve has failed: waiting renderers stop
 
 
-def record_dtype(R: int, K: int, P: int, with_targets: bool) -> np.dtype:
+def record_dtype(R: int, K: int, P: int, with_targets: bool, with_coef: bool = False) -> np.dtype:
     """The per-frame record: region weights, head and eye rotations, eye thrust (and targets, for solvers that
-    add a displacement)."""
+    add a displacement; the residual field's coefficients (P, 3), for solvers that add one)."""
     fields_ = [("weights", np.float32, (R, K)), ("head", np.float32, (3,)), ("eyes", np.float32, (2, 2)),
                ("thrust", np.float32, (2,))]
     if with_targets:
         fields_ += [("disp", np.float32, (P, 3)), ("mask", np.bool_, (P, 3))]
+    if with_coef:
+        fields_ += [("coef", np.float32, (P, 3))]
     return np.dtype(fields_)
 
 
@@ -61,10 +64,13 @@ class SolvedStream:
     solver_options: dict
     solved: object | None = field(default=None, repr=False)  # multiprocessing Value('q') or None = all solved
     owner: int = field(default_factory=os.getpid)  # the solving process: a waiting renderer stops if it is gone
+    with_coef: bool = False  # records carry residual field coefficients (the solver's adds_field)
+    layout: str = "4"  # the region layout the (R, K) weights blend with (Bank.with_layout)
 
     def records(self, mode: str = "r") -> np.memmap:
         """The records as a memory map (F,) of :func:`record_dtype`."""
-        return np.memmap(self.records_path, dtype=record_dtype(self.R, self.K, self.P, self.with_targets),
+        return np.memmap(self.records_path, dtype=record_dtype(self.R, self.K, self.P, self.with_targets,
+                                                               self.with_coef),
                          mode=mode, shape=(self.frames,))
 
     def wait_for(self, i: int, poll_s: float = 0.002) -> None:
@@ -119,7 +125,8 @@ def new_stream(bank: Bank, bank_path: str, solver: Solver, n_frames: int, record
 
         counter = mp.get_context("spawn").Value("q", 0, lock=False)  # one writer; readers only compare
     out = SolvedStream(bank_path, os.fspath(records_path), n_frames, solver.R, bank.K, bank.P,
-                       solver.adds_displacement, solver.name, {}, counter)
+                       solver.adds_displacement, solver.name, dict(solver.options), counter,
+                       with_coef=solver.adds_field, layout=solver.layout)
     out.records("w+").flush()
     return out
 
@@ -153,6 +160,8 @@ def solve_into(stream: SolvedStream, bank: Bank, solver: Solver, frames: Iterabl
             if stream.with_targets:
                 r["disp"] = t.disp
                 r["mask"] = t.mask
+            if stream.with_coef:
+                r["coef"] = 0.0 if sol.coef is None else sol.coef
             if counter is not None:
                 counter.value = i + 1  # a shared file mapping: the record is visible before the count says so
             if progress is not None:
@@ -223,7 +232,7 @@ class SolvedFrames:
         """The bank (loaded on first use)."""
         if self._bank is None:
             self._bank = Bank.load(self.solved.bank_path)
-        return self._bank
+        return self._bank.with_layout(self.solved.layout) if self.solved.R > 1 else self._bank
 
     def warm(self) -> None:
         """Load what rendering needs (the bank) before the first frame is asked for."""
@@ -239,13 +248,18 @@ class SolvedFrames:
     def positions(self, i: int) -> np.ndarray:
         """(V, 3) float32 vertex positions of frame i (relative to this source's start)."""
         r = self.record(i)
-        extra = self._displacement(r) if self.solved.with_targets else None
+        extra = self._displacement(r) if self.solved.with_targets or self.solved.with_coef else None
         return frame_positions(self.bank, r["weights"], r["head"], r["eyes"], r["thrust"], extra)
 
     def _displacement(self, r) -> np.ndarray:
         if self._displacer is None:
-            self._displacer = make_solver(self.solved.solver, self.bank)
-        return self._displacer.displacement(np.asarray(r["disp"], float), np.asarray(r["mask"], bool))
+            self._displacer = make_solver(self.solved.solver, self.bank, **self.solved.solver_options)
+        out = np.zeros((self.bank.V, 3), np.float32)
+        if self.solved.with_targets:
+            out += self._displacer.displacement(np.asarray(r["disp"], float), np.asarray(r["mask"], bool))
+        if self.solved.with_coef:
+            out += self._displacer.field(np.asarray(r["coef"]), np.float32)
+        return out
 
     def slice(self, start: int, stop: int) -> "SolvedFrames":
         """The frames start..stop of this source, as a source of their own."""

@@ -26,6 +26,8 @@ class Output:
 
     name = "?"
     phase = "render"  # what writing is called in timings and progress
+    # whether frames may carry the residual step's smooth field (a per-frame displacement beyond bank weights)
+    carries_field = True
 
     def check(self, path: str, n_frames: int, prepared) -> None:
         """Raise now (a one-line FapstreamError) if ``path`` cannot be written for this play."""
@@ -119,6 +121,7 @@ class GltfOutput(Output):
 
     name = "gltf"
     phase = "write"
+    carries_field = False  # the animation is morph weights: the residual step stays in the bank's span
 
     def check(self, path: str, n_frames: int, prepared) -> None:
         """The folder, and options that need pixels or a displacement field glTF cannot carry."""
@@ -129,6 +132,9 @@ class GltfOutput(Output):
         if SOLVERS[o.solver].adds_displacement:
             raise ConfigError(f"output {path}: the {o.solver} solver adds a displacement field per frame, which glTF "
                               "morph targets cannot carry; choose a bank solver (ga, ga-paper, nnls)")
+        if str(o.solver_options.get("residual", "")).lower() == "full":
+            raise ConfigError(f"output {path}: residual=full adds a smooth field per frame that glTF morph weights "
+                              "cannot carry; use residual=auto (the bank-span step, in weights) or residual=bank")
         if o.audio is not None:
             raise ConfigError(f"output {path}: audio needs a video output")
 
@@ -136,7 +142,7 @@ class GltfOutput(Output):
         """The bank has targets to export, in a layout the solver's weights play on."""
         from ..gltf.targets import target_layout
 
-        target_layout(prepared.bank, self._layout(prepared))
+        target_layout(prepared.solver.bank, self._layout(prepared))
 
     @staticmethod
     def _layout(prepared) -> str:
@@ -159,7 +165,7 @@ class GltfOutput(Output):
         extras = {"input": os.path.abspath(prepared.fap), "bank_spec": prepared.bank_label, "solver": o.solver,
                   "solver_options": dict(o.solver_options), "seed": o.seed, "fps": prepared.fps,
                   "frames": [prepared.start, prepared.end], "masked": o.masked}
-        write_gltf(path, prepared.bank, anim, layout=self._layout(prepared), weights_only=o.weights_only,
+        write_gltf(path, prepared.solver.bank, anim, layout=self._layout(prepared), weights_only=o.weights_only,
                    extras=extras)
         return 0
 

@@ -181,7 +181,8 @@ def prepare(fap_path: str | os.PathLike, options: PlayOptions | None = None, ban
         check_mesh_target(opts.export_meshes)
     label = opts.bank if bank is None else f"(in memory) {bank.name}"
     bank = bank if bank is not None else load_bank(opts.bank)
-    solver = make_solver(opts.solver, bank, seed=opts.seed, **opts.solver_options)
+    fields = output_for(output).carries_field if output is not None else True
+    solver = make_solver(opts.solver, bank, seed=opts.seed, fields=fields, **opts.solver_options)
     settings = render_settings(opts) if render else None
     skipped = ignored_faps(bank, info.faps_used, solver.movable)
     prepared = Prepared(fap, opts, info, fps, start, end, bank, label, solver, settings, framing_vertices(bank),

@@ -2,7 +2,12 @@
 
 Every solver answers :meth:`Solver.solve` with a :class:`Solution`: weights over the bank's K
 entries, one row per solving region (``(R, K)``; one row when regions are off), plus, for bank-free
-solvers, a whole-mesh displacement. Solvers are picked by name (``make_solver("ga", bank)``).
+solvers, a whole-mesh displacement, and, with the residual step's smooth field, a coefficient per FP
+component. Solvers are picked by name (``make_solver("ga", bank)``).
+
+Two options every bank solver shares: ``regions`` (``auto``, ``off``, or a region layout of
+:mod:`fapstream.bank.layouts`: ``4`` (= ``on``), ``6``, ``8``, ``learned``) and ``residual`` (``auto``, ``off``,
+``bank``, ``full``: the step of :mod:`.residual` after the blend).
 
 Rules shared by every solver (the cases the paper leaves open):
 
@@ -36,6 +41,7 @@ class Solution:
     weights: np.ndarray  # (R, K) float64 bank weights per region (R = 1: one blend for the whole face)
     disp: np.ndarray | None = None  # (V, 3) extra displacement (bank-free solvers), model units
     info: dict = field(default_factory=dict)  # solver diagnostics (fitness, generations, ...)
+    coef: np.ndarray | None = None  # (P, 3) residual field coefficients (Solver.field turns them into (V, 3))
 
 
 @dataclass
@@ -59,21 +65,54 @@ class Problem:
         return len(self.t)
 
 
-def region_mode(bank: Bank, regions: str | bool) -> bool:
-    """Whether to solve per region: ``auto`` means on for key-expression banks, off for rig banks.
+ON_WORDS = ("on", "true", "yes")  # regions=on: the quadrants, the bank file's own layout
+DEFAULT_LAYOUT = "4"
+AUTO_LAYOUT = "6"  # regions=auto on a key-expression bank: the quadrants with the brows apart (measured: README)
 
-    Measured on a real face (see the README): regions help when the bank cannot represent the
-    motion (key expressions) and hurt when it can (a rig's own action units).
+
+def region_layout(bank: Bank, regions: str | bool | int) -> str | None:
+    """The region layout a ``regions`` option asks for on ``bank``, or None for one blend of the whole face.
+
+    ``auto``: the quadrants with the brows apart (``6``) on key-expression banks, none on rig banks (measured on
+    two faces with the residual step, see the README: ``6`` beats ``4`` on five of six sequences, ``8``,
+    ``learned`` and whole-face solving lose; regions lose on a rig's own action units). ``on`` is ``4``, the
+    paper's quadrants; the other names are the layouts of :mod:`fapstream.bank.layouts`.
     """
+    from ..bank.layouts import layout_names
+
     if isinstance(regions, bool):
-        return regions
-    if regions in ("on", "true", "yes"):
-        return True
-    if regions in ("off", "false", "no"):
-        return False
-    if regions == "auto":
-        return bank.meta.get("kind") != "rig"
-    raise ConfigError(f"regions must be auto, on or off, got {regions!r}")
+        return DEFAULT_LAYOUT if regions else None
+    word = str(regions).lower()
+    if word == "auto":
+        return AUTO_LAYOUT if bank.meta.get("kind") != "rig" else None
+    if word in ("off", "false", "no"):
+        return None
+    if word in ON_WORDS:
+        return DEFAULT_LAYOUT
+    if word in layout_names():
+        return word
+    raise ConfigError(f"regions must be auto, off, on or a layout ({', '.join(layout_names())}), got {regions!r}")
+
+
+def region_mode(bank: Bank, regions: str | bool | int) -> bool:
+    """Whether to solve per region (see :func:`region_layout`)."""
+    return region_layout(bank, regions) is not None
+
+
+def residual_mode(bank: Bank, residual: str, fields: bool = True) -> str:
+    """The residual step a ``residual`` option asks for: ``off``, ``bank`` or ``full``; ``auto`` is ``full`` on
+    key-expression banks and ``off`` on rig banks (where the blend already fits to the stream's precision and
+    the step changes nothing: measured, see the README). ``fields=False`` is for players whose frames travel
+    as bank weights alone (a glTF animation, the live viewer): ``auto`` is then ``bank``, and ``full`` an error."""
+    word = str(residual).lower()
+    if word == "auto":
+        return "off" if bank.meta.get("kind") == "rig" else "full" if fields else "bank"
+    if word == "full" and not fields:
+        raise ConfigError("residual=full adds a smooth field per frame that bank weights cannot carry (a glTF "
+                          "animation, the live viewer); use residual=auto or residual=bank")
+    if word in ("off", "bank", "full"):
+        return word
+    raise ConfigError(f"residual must be auto, off, bank or full, got {residual!r}")
 
 
 MOUTH_FP_GROUPS = ("2.", "8.")  # FDP groups of the jaw, chin and inner lips, and of the outer lips
@@ -123,7 +162,7 @@ class Param:
 
         if self.choices:
             if not any(value == c and type(value) is type(c) for c in self.choices):  # 1 is not True here
-                raise ConfigError(f"{where}: expected one of {', '.join(map(str, self.choices))}, "
+                raise ConfigError(f"{where}: expected one of {', '.join(dict.fromkeys(map(str, self.choices)))}, "
                                   f"got {short_repr(value)}")
             return value
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
@@ -135,37 +174,71 @@ class Param:
         return self.kind(value)
 
 
-REGION_CHOICES = ("auto", "on", "off", True, False)
+RESIDUAL_RIDGE = 5e-4  # the residual step's ridge, relative to the mean diagonal (measured: see the README)
+def _region_choices() -> tuple:
+    from ..bank.layouts import layout_names
+
+    names = layout_names()
+    # a config's YAML reads regions: 4 as a number
+    return ("auto", "on", "off", *names, *(int(n) for n in names if n.isdigit()), True, False)
+
+
+REGION_CHOICES = _region_choices()
+RESIDUAL_CHOICES = ("auto", "off", "bank", "full")
 
 
 class Solver(ABC):
     """Base class: holds the bank, the random generator and the per-stream state."""
 
     name = "base"
-    uses_regions = True  # whether the solver honours the regions option
+    uses_regions = True  # whether the solver honours the regions and residual options
     # the options a solver takes (--solver-option KEY=VALUE), each checked in make_solver before it is built
-    params: dict[str, Param] = {"regions": Param(str, choices=REGION_CHOICES)}
+    params: dict[str, Param] = {"regions": Param(str, choices=REGION_CHOICES),
+                                "residual": Param(str, choices=RESIDUAL_CHOICES),
+                                "residual_ridge": Param(float, 1e-8, 1e3)}
     # True: solutions carry a whole-mesh displacement (a bank-free solver); players then keep each frame's
     # targets so that :meth:`displacement` can rebuild it wherever the frame is rendered
     adds_displacement = False
+    # True (per solver, from its residual option): solutions carry field coefficients (P, 3) that
+    # :meth:`field` turns into a displacement; players keep them per frame
+    adds_field = False
 
-    def __init__(self, bank: Bank, seed: int = 0, regions: str | bool = "auto"):
+    def __init__(self, bank: Bank, seed: int = 0, regions: str | bool = "auto", residual: str = "off",
+                 residual_ridge: float = RESIDUAL_RIDGE, fields: bool = True):
         if bank.K == 0:
             raise ConfigError(f"bank {bank.name!r} has no entries: there is nothing to blend (build it with recipes, "
                               "or give a mesh folder with expression meshes)")
-        self.bank = bank
+        layout = region_layout(bank, regions) if self.uses_regions else None
+        self.regions = layout is not None
+        # the bank as this solver blends it: its regions are the chosen layout's (a view sharing the arrays)
+        self.bank = bank = bank.with_layout(layout) if layout is not None else bank
+        self.layout = bank.layout  # the layout the (R, K) weights are blended with (R = 1: any)
         self.seed = int(seed)
-        self.regions = region_mode(bank, regions) if self.uses_regions else False
         self.R = bank.regions.shape[1] if self.regions else 1
-        fpd = bank.fp_disp  # (K, P, 3)
-        # FPs no entry moves cannot be fitted by any blend: they are left out (documented rule)
-        self.movable = np.abs(fpd).max(axis=(0, 2)) > 1e-9 * max(float(np.abs(fpd).max()), 1e-300)
+        mode = residual_mode(bank, residual, fields) if self.uses_regions else "off"
+        self.residual_step = None
+        if mode != "off":
+            from .residual import Residual
+
+            self.residual_step = Residual(bank, layout, mode, residual_ridge, movable=self._movable(bank))
+        self.adds_field = self.residual_step is not None and self.residual_step.adds_field
+        self.options: dict = {}  # the checked options it was made with (make_solver fills it in)
+        self.movable = self._movable(bank)
         self.reset()
+
+    @staticmethod
+    def _movable(bank: Bank) -> np.ndarray:
+        """(P,) the FPs some entry moves: FPs no entry moves cannot be fitted by any blend and are left out
+        (documented rule)."""
+        fpd = bank.fp_disp  # (K, P, 3)
+        return np.abs(fpd).max(axis=(0, 2)) > 1e-9 * max(float(np.abs(fpd).max()), 1e-300)
 
     def reset(self) -> None:
         """Start a new stream: reseed the random generator and forget the previous frame."""
         self.rng = np.random.default_rng(self.seed)
         self.prev: np.ndarray | None = None  # (R, K) previous answer (low-level part)
+        if getattr(self, "residual_step", None) is not None:
+            self.residual_step.reset()
 
     def problem(self, targets: FrameTargets, mask: np.ndarray) -> Problem:
         """Flatten the constrained, fittable components of a frame."""
@@ -187,20 +260,38 @@ class Solver(ABC):
         w_hl = high_level_weights(self.bank, targets)
         mask = targets.mask if w_hl is None else (targets.sent if targets.sent is not None else targets.mask)
         prob = self.problem(targets, mask)
+        coef = None
         if prob.M == 0 or not np.any(prob.t):
             low = np.zeros((self.R, self.bank.K))
             disp = None
             info = {"neutral": True}
             self._after_neutral()
+            if self.residual_step is not None:
+                self.residual_step.reset()  # a neutral frame: the next one starts afresh
+            out = low
         else:
             low, disp, info = self._solve(prob)
-        self.prev = low
-        weights = low if w_hl is None else low + w_hl[None, :]
-        return Solution(weights, disp, info)
+            out = low
+            if self.residual_step is not None:
+                out, coef = self.residual_step.apply(prob, low)
+        self.prev = low  # the blend itself: temporal smoothing and warm starts stay within the bounds
+        weights = out if w_hl is None else out + w_hl[None, :]
+        return Solution(weights, disp, info, coef)
 
     def displacement(self, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(V, 3) displacement this solver adds for FP targets disp (P, 3) on mask (P, 3) (``adds_displacement``)."""
         raise NotImplementedError(f"solver {self.name} adds no displacement")
+
+    def prepare(self) -> None:
+        """Build the one-off tables the first frame would otherwise build (the residual step's), e.g. before timing."""
+        if self.residual_step is not None:
+            self.residual_step.prepare()
+
+    def field(self, coef: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """(V, 3) displacement of residual field coefficients ``coef`` (P, 3) (``adds_field``)."""
+        if self.residual_step is None or not self.residual_step.adds_field:
+            raise NotImplementedError(f"solver {self.name} adds no residual field (residual=full gives one)")
+        return self.residual_step.field(coef, dtype)
 
     def _after_neutral(self) -> None:
         """Hook: a frame was answered with the neutral face (no search ran)."""
@@ -214,6 +305,8 @@ class Solver(ABC):
         pos = self.bank.positions(sol.weights if sol.weights.shape[0] > 1 else sol.weights[0])
         if sol.disp is not None:
             pos = pos + sol.disp
+        if sol.coef is not None:
+            pos = pos + self.field(sol.coef)
         return pos
 
 
@@ -249,7 +342,10 @@ def check_solver_options(name: str, options: dict) -> dict:
     return out
 
 
-def make_solver(name: str, bank: Bank, seed: int = 0, **options) -> Solver:
-    """A solver by name (``ga``, ``ga-paper``, ``nnls``, ``rbf``) with its options (checked first)."""
+def make_solver(name: str, bank: Bank, seed: int = 0, fields: bool = True, **options) -> Solver:
+    """A solver by name (``ga``, ``ga-paper``, ``nnls``, ``rbf``) with its options (checked first); ``fields=False``
+    for a player whose frames are bank weights alone (:func:`residual_mode`)."""
     checked = check_solver_options(name, options)  # first: it imports the solver modules, which register them
-    return SOLVERS[name](bank, seed=seed, **checked)
+    solver = SOLVERS[name](bank, seed=seed, fields=fields, **checked)
+    solver.options = dict(checked)
+    return solver

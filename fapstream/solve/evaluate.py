@@ -1,6 +1,13 @@
 """Solver evaluation: leave-one-out on a bank, sequences with known ground truth, timing, and the
 GA's fitness over generations (the paper's Figure 2b).
 
+Three ground-truth sequences, made of a rig's own action units (so a key-expression bank can only
+approximate them): ``sequence`` eases between key expressions at random per-unit intensities with two
+random extra units each (:func:`truth_sequence`); ``asymmetric`` mixes one-sided units with two-sided
+expressions (:func:`asymmetric_sequence`); ``new expressions`` combines units no key expression uses
+together (:func:`new_expression_sequence`). The floors are the best bank blends fitted to the whole true
+meshes, per region layout (bounded like the solvers' blends, and signed like the residual step's).
+
 Targets are made the way a FAP stream makes them: each true mesh is FAP-encoded (FP displacement
 along each linear FAP's axis, rounded to whole FAPU) and decoded again, so every method sees only
 what a .fap file carries. Errors are measured on the bank's skin vertices: the mean and 95th
@@ -14,24 +21,35 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import lsq_linear
-
 from ..bank.encode import FapEncoder
 from ..bank.bank import Bank
 from ..mpeg4.motion import FapToMotion, FrameTargets
 from .base import make_solver
 
-# (row name, solver name, options)
+# (row name, solver name, options); "ga" is the default, "ga before" the default before the residual step and
+# the brow regions (4 regions, no residual)
+OLD_DEFAULT = "ga before: regions=4 residual=off"
 VARIANTS = [
     ("ga-paper", "ga-paper", {"regions": "on"}),
     ("ga-paper global", "ga-paper", {"regions": "off"}),
     ("ga", "ga", {}),
-    ("ga without polish", "ga", {"polish": 0}),
+    (OLD_DEFAULT, "ga", {"regions": "4", "residual": "off"}),
+    ("ga residual=bank (glTF, live)", "ga", {"residual": "bank"}),
+    ("ga regions=4", "ga", {"regions": "4"}),
+    ("ga residual=off", "ga", {"residual": "off"}),
+    ("ga without polish (regions=4)", "ga", {"polish": 0, "regions": "4", "residual": "off"}),
+    ("ga regions=8 residual=off", "ga", {"regions": "8", "residual": "off"}),
+    ("ga regions=learned res.=off", "ga", {"regions": "learned", "residual": "off"}),
+    ("ga regions=8", "ga", {"regions": "8"}),
+    ("ga regions=learned", "ga", {"regions": "learned"}),
+    ("ga regions=off", "ga", {"regions": "off"}),
     ("nnls", "nnls", {}),
-    ("nnls regions", "nnls", {"regions": "on"}),
+    ("nnls regions=4", "nnls", {"regions": "on"}),
     ("nnls global", "nnls", {"regions": "off"}),
     ("rbf", "rbf", {}),
 ]
+LOO_VARIANTS = [v for v in VARIANTS if v[0] in ("ga-paper", "ga", OLD_DEFAULT, "nnls", "nnls global", "rbf")]
+FLOOR_LAYOUTS = ("4", "6", "8", "learned")  # the layouts whose best blends are reported as floors
 WARM_VARIANTS = [
     ("ga warm=elite (default)", "ga", {"warm": "elite"}),
     ("ga warm=population", "ga", {"warm": "population"}),
@@ -83,26 +101,43 @@ def _row(name: str, bank: Bank, got: np.ndarray, true: np.ndarray, **extra) -> R
                float(fpd.mean()), extra)
 
 
-def oracle(bank: Bank, true: np.ndarray, regions: bool) -> np.ndarray:
-    """The best bounded bank blend fitted to the whole true meshes (F, V, 3): a floor for any bank method."""
+def oracle(bank: Bank, true: np.ndarray, regions: bool | str = False, bounded: bool = True) -> np.ndarray:
+    """The best bank blend fitted to the whole true meshes (F, V, 3) on the skin: a floor for any bank method.
+
+    ``regions``: False for one blend of the whole face, True for the bank's own layout, or a layout name; per
+    region the blend minimises the region-weighted squared vertex error, with weights in [0, 1] (``bounded``,
+    like the solvers' blends) or signed (like the residual step's bank-span correction).
+    """
+    from .jit import kernels
+
     skin = bank.skin_vertices if bank.skin_vertices is not None else np.arange(bank.V)
-    out = np.empty_like(true)
+    view = bank if regions is True else bank.with_layout(regions) if regions else bank
+    rho = view.regions[skin].astype(np.float64) if regions is not False else np.ones((len(skin), 1))
     B = bank.disp[:, skin].reshape(bank.K, -1).T.astype(np.float64)  # (3S, K)
-    for i, t in enumerate(true):
-        if regions:
-            W = np.zeros((bank.regions.shape[1], bank.K))
-            for r in range(len(W)):
-                rw = np.repeat(np.sqrt(bank.regions[skin, r]), 3)
-                W[r] = lsq_linear(B * rw[:, None], t[skin].ravel() * rw, bounds=(0, 1)).x
-            out[i] = bank.displacement(W)
-        else:
-            out[i] = bank.displacement(lsq_linear(B, t[skin].ravel(), bounds=(0, 1)).x)
+    K, R = bank.K, rho.shape[1]
+    Q = np.empty((R, K, K))
+    for r in range(R):
+        Q[r] = B.T @ (np.repeat(rho[:, r], 3)[:, None] * B)
+        Q[r][np.diag_indices(K)] += 1e-12 * max(float(np.trace(Q[r])) / K, 1e-300)  # entries equal in a region
+    X = true[:, skin].reshape(len(true), -1)  # (F, 3S)
+    out = np.empty_like(true)
+    qp = kernels().box_qp
+    for i, x in enumerate(X):
+        W = np.zeros((R, K))
+        for r in range(R):
+            c = B.T @ (np.repeat(rho[:, r], 3) * x)
+            if bounded:
+                qp(np.ascontiguousarray(Q[r]), np.ascontiguousarray(c), W[r], 1.0, 500, 1e-14)
+            else:
+                W[r] = np.linalg.solve(Q[r], c)
+        out[i] = view.displacement(W if R > 1 else W[0])
     return out
 
 
 def solve_sequence(bank: Bank, targets: list[FrameTargets], solver: str, seed: int = 0, **opts) -> tuple[np.ndarray, float]:
     """Displacements (F, V, 3) a solver gives for a target sequence, and its seconds per frame."""
     s = make_solver(solver, bank, seed=seed, **opts)
+    s.prepare()  # one-off tables are start-up, not per-frame cost
     sols = []
     t0 = time.perf_counter()
     for t in targets:
@@ -111,7 +146,7 @@ def solve_sequence(bank: Bank, targets: list[FrameTargets], solver: str, seed: i
     return np.stack([s.positions(x) - bank.neutral for x in sols]), dt
 
 
-def leave_one_out(bank: Bank, variants=VARIANTS, seed: int = 0) -> list[Row]:
+def leave_one_out(bank: Bank, variants=LOO_VARIANTS, seed: int = 0) -> list[Row]:
     """Remove each entry, give its FP motion as the target, solve with the rest; rows per variant."""
     truth = bank.disp.astype(np.float64)
     results = {name: [] for name, _, _ in variants}
@@ -171,8 +206,11 @@ def sequence_eval(bank: Bank, truth: np.ndarray, variants=VARIANTS, seed: int = 
     floor = oracle(bank, truth, regions=False)
     rows.append(_row("oracle (best blend)", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
     if bank.meta.get("kind") != "rig":  # a rig bank's floor is exactly 0 already
-        floor = oracle(bank, truth, regions=True)
-        rows.append(_row("oracle, 4 regions", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
+        for name in FLOOR_LAYOUTS:
+            floor = oracle(bank, truth, regions=name)
+            rows.append(_row(f"oracle, {name} regions", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
+        floor = oracle(bank, truth, regions="4", bounded=False)
+        rows.append(_row("oracle, 4 regions, signed", bank, floor, truth, jitter=jitter(floor, skin) / j_true))
     return rows
 
 
@@ -185,13 +223,13 @@ def fitness_history(bank: Bank, target: FrameTargets, seed: int = 0, generations
 
 def format_table(rows: list[Row], title: str) -> str:
     """A plain-text table of evaluation rows."""
-    head = f"{'method':<26} {'rel err':>8} {'mean':>8} {'p95':>8} {'FP err':>8}"
+    head = f"{'method':<34} {'rel err':>8} {'mean':>8} {'p95':>8} {'FP err':>8}"
     has_j = any("jitter" in r.extra for r in rows)
     has_t = any("s_per_frame" in r.extra for r in rows)
     head += (f" {'jitter':>8}" if has_j else "") + (f" {'ms/frame':>9}" if has_t else "")
     lines = [title, head, "-" * len(head)]
     for r in rows:
-        line = f"{r.name:<26} {r.rel:>8.3f} {r.mean:>8.4f} {r.p95:>8.4f} {r.fp:>8.4f}"
+        line = f"{r.name:<34} {r.rel:>8.3f} {r.mean:>8.4f} {r.p95:>8.4f} {r.fp:>8.4f}"
         if has_j:
             line += f" {r.extra['jitter']:>8.2f}" if "jitter" in r.extra else f" {'':>8}"
         if has_t:
@@ -209,15 +247,84 @@ def truth_sequence(rig_bank: Bank, key_bank: Bank, frames: int = 120, seed: int 
     """
     rng = np.random.default_rng(seed)
     names = list(rig_bank.labels)
-    n_keys = frames // hold + 2
-    keys = np.zeros((n_keys, len(names)))
-    for i in range(1, n_keys):
+    keys = np.zeros((frames // hold + 2, len(names)))
+    for i in range(1, len(keys)):
         label = key_bank.labels[rng.integers(key_bank.K)]
         for t, w in key_bank.recipes.get(label, {}).items():
             if t in names:
                 keys[i, names.index(t)] += w * rng.uniform(0.5, 1.0)
         extra = rng.choice(len(names), 2, replace=False)
         keys[i, extra] += rng.uniform(0.1, 0.4, 2)
+    return _eased(rig_bank, keys, frames, hold)
+
+
+def asymmetric_sequence(rig_bank: Bank, key_bank: Bank, frames: int = 120, seed: int = 0, hold: int = 12) -> np.ndarray:
+    """A ground-truth sequence (F, V, 3) of asymmetric expressions: each key frame is one or two one-sided units
+    (a random side each, intensity 0.4-1) and, seven times in ten, a two-sided key expression at 0.3-0.8 (a left
+    smirk with both brows raised, a wink while speaking). Only units some key expression uses."""
+    rng = np.random.default_rng(seed)
+    names = list(rig_bank.labels)
+    sided = sorted(u[:-2] for u in used_units(rig_bank, key_bank) if u.endswith("_L") and u[:-2] + "_R" in names)
+    if not sided:
+        raise ValueError(f"rig bank {rig_bank.name!r} has no left/right unit pairs the key expressions use")
+    two_sided = [lab for lab in key_bank.labels if key_bank.recipes.get(lab) and _symmetric(key_bank.recipes[lab])]
+    keys = np.zeros((frames // hold + 2, len(names)))
+    for i in range(1, len(keys)):
+        for _ in range(int(rng.integers(1, 3))):
+            unit = sided[rng.integers(len(sided))] + ("_L", "_R")[rng.integers(2)]
+            keys[i, names.index(unit)] += rng.uniform(0.4, 1.0)
+        if two_sided and rng.random() < 0.7:
+            label = two_sided[rng.integers(len(two_sided))]
+            a = rng.uniform(0.3, 0.8)
+            for t, w in key_bank.recipes[label].items():
+                if t in names:
+                    keys[i, names.index(t)] += w * a
+    return _eased(rig_bank, keys, frames, hold)
+
+
+def new_expression_sequence(rig_bank: Bank, key_bank: Bank, frames: int = 120, seed: int = 0,
+                            hold: int = 12) -> np.ndarray:
+    """A ground-truth sequence (F, V, 3) of expressions the bank does not contain: each key frame is two or three
+    units (intensity 0.4-1) of which no two appear together in any key expression."""
+    rng = np.random.default_rng(seed)
+    names = list(rig_bank.labels)
+    units = used_units(rig_bank, key_bank)
+    together = set()
+    for recipe in key_bank.recipes.values():
+        present = [u for u in recipe if u in units]
+        together |= {(a, b) for a in present for b in present}
+    keys = np.zeros((frames // hold + 2, len(names)))
+    for i in range(1, len(keys)):
+        want, chosen = int(rng.integers(2, 4)), []
+        for _ in range(50):  # draws that clash with a unit already chosen are skipped
+            if len(chosen) == want:
+                break
+            u = units[rng.integers(len(units))]
+            if u not in chosen and all((u, o) not in together for o in chosen):
+                chosen.append(u)
+        for u in chosen:
+            keys[i, names.index(u)] = rng.uniform(0.4, 1.0)
+    return _eased(rig_bank, keys, frames, hold)
+
+
+def used_units(rig_bank: Bank, key_bank: Bank) -> list[str]:
+    """The rig bank's units (in its order) that some key expression's recipe uses."""
+    used = {t for recipe in key_bank.recipes.values() for t in recipe}
+    return [u for u in rig_bank.labels if u in used]
+
+
+def _symmetric(recipe: dict[str, float]) -> bool:
+    """Whether a recipe moves both sides alike (every _L unit has its _R twin at the same weight)."""
+    for t, w in recipe.items():
+        for a, b in (("_L", "_R"), ("_R", "_L")):
+            if t.endswith(a) and abs(recipe.get(t[:-2] + b, 0.0) - w) > 1e-9:
+                return False
+    return True
+
+
+def _eased(rig_bank: Bank, keys: np.ndarray, frames: int, hold: int) -> np.ndarray:
+    """(F, V, 3) displacements easing (smoothstep) between the unit weights of key frames ``keys`` (N, K), the
+    first and last neutral, clipped to [0, 1], one key frame every ``hold`` frames."""
     keys = np.clip(keys, 0.0, 1.0)
     keys[-1] = 0.0
     t = np.arange(frames) / hold
@@ -226,6 +333,9 @@ def truth_sequence(rig_bank: Bank, key_bank: Bank, frames: int = 120, seed: int 
     s = s * s * (3 - 2 * s)
     W = keys[i0] * (1 - s)[:, None] + keys[i0 + 1] * s[:, None]
     return (W @ rig_bank.disp.reshape(rig_bank.K, -1)).reshape(frames, rig_bank.V, 3)
+
+
+SEQUENCES = {"sequence": truth_sequence, "asymmetric": asymmetric_sequence, "new expressions": new_expression_sequence}
 
 
 def plot_history(histories: dict, path: str, title: str = "GA fitness over generations") -> None:
@@ -261,7 +371,8 @@ def plot_history(histories: dict, path: str, title: str = "GA fitness over gener
 
 def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: bool = True,
                    json_path: str | None = None, plot_path: str | None = None) -> tuple[dict, str]:
-    """The whole evaluation on each rig's two banks (rig units, key expressions); returns (data, text)."""
+    """The whole evaluation on each rig's two banks (rig units, key expressions), on each of :data:`SEQUENCES`;
+    returns (data, text)."""
     import json
 
     from ..bank.bank import build_bank
@@ -272,7 +383,8 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
     for spec in rig_specs:
         rig = load_rig(spec)
         rb, kb = build_bank(rig, "rig"), build_bank(rig, "default")
-        truth = truth_sequence(rb, kb, frames, seed)
+        truths = {name: make(rb, kb, frames, seed) for name, make in SEQUENCES.items()}
+        truth = truths["sequence"]
         entry = {}
         for kind, bank in (("rig bank", rb), ("key-expression bank", kb)):
             title = f"{rig.name}: {kind} (K={bank.K}, V={bank.V}, P={bank.P})"
@@ -281,9 +393,11 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
                 rows = leave_one_out(bank, seed=seed)
                 part["leave_one_out"] = [r.as_dict() for r in rows]
                 text.append(format_table(rows, f"{title}: leave-one-out"))
-            rows = sequence_eval(bank, truth, seed=seed)
-            part["sequence"] = [r.as_dict() for r in rows]
-            text.append(format_table(rows, f"{title}: {frames}-frame sequence, jitter relative to the truth's"))
+            for name, seq in truths.items():
+                rows = sequence_eval(bank, seq, seed=seed)
+                part[name.replace(" ", "_")] = [r.as_dict() for r in rows]
+                label = name if name == "sequence" else f"{name} sequence"
+                text.append(format_table(rows, f"{title}: {frames}-frame {label}, jitter relative to the truth's"))
             rows = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed, floors=False)
             part["warm_start"] = [r.as_dict() for r in rows]
             text.append(format_table(rows, f"{title}: warm start"))

@@ -37,13 +37,13 @@ class GASolver(Solver):
 
     def __init__(self, bank, seed: int = 0, regions="auto", generations: int = 70, elites: int = 3,
                  warm: str = "elite", polish: int = 30, ridge: float = 1e-5, smooth: float = 0.0,
-                 mutation: float = 0.1, wmax: float = 1.0):
+                 mutation: float = 0.1, wmax: float = 1.0, residual: str = "auto", **shared):
         if warm not in ("elite", "none", "population"):
             raise ValueError(f"warm must be elite, population or none, got {warm!r}")
         self.generations, self.elites, self.warm = int(generations), int(elites), warm
         self.polish, self.ridge, self.smooth = int(polish), float(ridge), float(smooth)
         self.mutation, self.wmax = float(mutation), float(wmax)
-        super().__init__(bank, seed=seed, regions=regions)
+        super().__init__(bank, seed=seed, regions=regions, residual=residual, **shared)  # residual_ridge, fields
 
     def reset(self) -> None:
         """Start a new stream."""

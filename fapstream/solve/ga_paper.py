@@ -58,13 +58,13 @@ class PaperGASolver(Solver):
               "warm": Param(str, choices=("none", "population")), "wcap": Param(float, 1e-6, 100.0)}
 
     def __init__(self, bank, seed: int = 0, regions="on", generations: int = 70, warm: str = "none",
-                 wcap: float = 2.0):
+                 wcap: float = 2.0, residual: str = "off", **shared):
         if warm not in ("none", "population"):
             raise ValueError(f"warm must be none or population, got {warm!r}")
         self.generations = int(generations)
         self.warm = warm
         self.wcap = float(wcap)
-        super().__init__(bank, seed=seed, regions=regions)
+        super().__init__(bank, seed=seed, regions=regions, residual=residual, **shared)  # residual_ridge, fields
 
     def reset(self) -> None:
         """Start a new stream."""

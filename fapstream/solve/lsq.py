@@ -44,9 +44,9 @@ class NNLSSolver(Solver):
               "wmax": Param(float, 1e-6, 100.0)}
 
     def __init__(self, bank, seed: int = 0, regions="auto", ridge: float = 1e-5, smooth: float = 0.0,
-                 wmax: float = 1.0):
+                 wmax: float = 1.0, residual: str = "off", **shared):
         self.ridge, self.smooth, self.wmax = float(ridge), float(smooth), float(wmax)
-        super().__init__(bank, seed=seed, regions=regions)
+        super().__init__(bank, seed=seed, regions=regions, residual=residual, **shared)  # residual_ridge, fields
 
     def _solve(self, prob: Problem):
         from scipy.optimize import lsq_linear  # here, not at import: listing the solvers must stay cheap

@@ -21,7 +21,8 @@ class RBFSolver(Solver):
     uses_regions = False
     adds_displacement = True
 
-    def __init__(self, bank, seed: int = 0, regions="off", kernel: str = "thin_plate_spline", smoothing: float = 0.0):
+    def __init__(self, bank, seed: int = 0, regions="off", kernel: str = "thin_plate_spline", smoothing: float = 0.0,
+                 fields: bool = True):
         self.kernel, self.smoothing = kernel, float(smoothing)
         self._maps: dict[bytes, list[np.ndarray]] = {}
         super().__init__(bank, seed=seed, regions="off")
