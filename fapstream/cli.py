@@ -153,7 +153,8 @@ def _bank_parser(sub) -> argparse.ArgumentParser:
                         "whole: one per entry (for artists; plays whole-face solutions only)")
     e.add_argument("--regions", default="auto", metavar="LAYOUT",
                    help="the region layout split targets use: auto (what the default solver plays on this bank, so "
-                        "its clips play on the export), or a layout name (4, 6, 8, learned), as --solver-option regions")
+                        "its clips play on the export), or a layout name (4, 6, 8, learned), as "
+                        "--solver-option regions")
     _add_verbosity(e)
     e.set_defaults(run=_bank_export)
     return p

@@ -184,11 +184,12 @@ def kernel_costs(fap_path: str, bank: str = "default", repeat: int = 3) -> dict:
                 out[f"{name} {path}"] = 1e3 * best / len(targets)
                 weights[name, path] = np.stack(ws)
             ws = list(weights["ga", path])
+            view = make_solver("ga", b).bank  # the bank in the layout ga's weights blend with
             best = float("inf")
             for _ in range(repeat):
                 t = time.perf_counter()
                 for w in ws:
-                    b.positions(w, np.float32)
+                    view.positions(w, np.float32)
                 best = min(best, time.perf_counter() - t)
             out[f"blend {path}"] = 1e3 * best / len(ws)
     finally:

@@ -62,14 +62,14 @@ def main() -> None:
         print(f"bank {spec}: K={bank.K}, V={bank.V}, {len(tg)} frames, ~{int(np.mean([t.mask.sum() for t in tg]))} "
               "constrained components")
         rows = []
-        for name, opts in (("ga", {}), ("ga", {"residual": "off"}), ("ga", {"regions": "off"}), ("ga-paper", {}),
-                           ("nnls", {}), ("rbf", {})):
+        for name, opts in (("ga", {}), ("ga", {"residual": "bank"}), ("ga", {"regions": "4", "residual": "off"}),
+                           ("ga", {"regions": "off"}), ("ga-paper", {}), ("nnls", {}), ("rbf", {})):
             s = make_solver(name, bank, seed=0, **opts)
             label = name + ("".join(f" {k}={v}" for k, v in opts.items()) or
                             f" (regions {s.layout if s.regions else 'off'}, residual "
                             f"{s.residual_step.mode if s.residual_step else 'off'})")
-            if name == "ga" and opts == {"residual": "off"}:
-                label += " (the default before the residual step)"
+            if name == "ga" and opts == {"regions": "4", "residual": "off"}:
+                label += " (the default before)"
             rows.append((label, rate(s.solve, tg, repeat=3)))
             if name == "ga" and not opts and s.residual_step is not None and s.residual_step.adds_field:
                 coef = next(c for c in (s.solve(t).coef for t in tg) if c is not None)

@@ -348,7 +348,7 @@ out = {"path": jit.path()}
 for name in ("ga", "ga-paper"):
     s = make_solver(name, bank, seed=0)
     w = np.stack([s.solve(conv(f)).weights for f in frames])
-    pos = np.stack([bank.positions(x, np.float32) for x in w[::9]])
+    pos = np.stack([s.bank.positions(x, np.float32) for x in w[::9]])  # the bank in the solver's layout
     out[name] = [hashlib.sha256(w.tobytes()).hexdigest(), hashlib.sha256(pos.tobytes()).hexdigest(), float(w.sum())]
 out["blend"] = __import__("fapstream.bank.blend", fromlist=["path"]).path()
 print(json.dumps(out))

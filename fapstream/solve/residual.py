@@ -18,8 +18,10 @@
    the bank's own entries, but no longer only in [0, wmax]: a key-expression bank reaches unit combinations none
    of its entries holds (by the dual form of the ridge, a regression from FP motion to vertex motion fitted on
    the entries answers exactly such a combination). The fit windows are the layout's weights with a wider seam
-   (:attr:`~fapstream.bank.layouts.LayoutData.fit`), so each region sees enough components. It travels as
-   weights: the solution stays (R, K).
+   (:attr:`~fapstream.bank.layouts.LayoutData.fit`), so each region sees enough components. Then the change
+   from the previous frame in the directions the frame's FPs do not observe ((I - G A) applied to it) is taken
+   back by :data:`STEADY`: those directions jitter with the bounded blend's active set and no FP sees them.
+   It travels as weights: the solution stays (R, K).
 2. **Smooth field** (``residual=full``): what is still left at the FPs is interpolated by a Gaussian kernel
    of width ``0.3 ES0``, per axis, in a space where the upper and lower lips lie apart (a fourth coordinate,
    +-``0.5 ES0``, from the geodesic distances to the upper and lower lip FPs), held at 0 on the unsaid
@@ -34,7 +36,9 @@ threshold), so a blend that already fits to within the stream's precision (a rig
 was. A region none of whose own components asks for motion stays neutral, as the solvers' rule has it.
 Corrections are capped (|a| <= ``AMAX``) and the field's kernel system is regularised, so nothing explodes on
 a localised bank. Everything a frame's mask decides (the per-region regressions, the kernel system) is
-computed once per mask and cached: a frame then costs a few small matrix products (~30 us).
+computed once per mask and cached: a frame then costs a few small matrix products (a few hundred
+microseconds; ``scripts/bench_solvers.py``). The step keeps one frame of state (the steadying), reset with
+the solver and after a neutral frame.
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ import numpy as np
 from ..mpeg4.faps import FAPS, LINEAR
 
 MODES = ("off", "bank", "full")
-AMAX = 8.0  # cap on a bank-span weight correction (a safety net: the largest seen in `fapplay eval` is 3.7)
+AMAX = 8.0  # cap on a bank-span weight correction (a safety net; GCV_SOFTCAP keeps corrections far below it)
 FIELD_WIDTH = 0.3  # Gaussian kernel width, in ES0
 FIELD_RIDGE = 0.1  # kernel system regularisation (kernel values are <= 1)
 LIP_GAP = 0.5  # how far apart the lips are put in the kernel's fourth coordinate, in ES0
@@ -172,7 +176,8 @@ class Residual:
             weight = np.concatenate([np.ones(len(prob.t)), np.full(len(ufp), UNSAID)])
             Kinv = np.linalg.inv(Kg + FIELD_RIDGE * np.diag(1.0 / weight))[:, :len(prob.t)]  # (M + U, M)
             Kinv = (Kinv, fp, axis)
-        hit = (G, Kinv, self.blend[prob.fp], self.steps[prob.fp, prob.axis], fit, np.maximum(count - dof, 1e-9))
+        seen = G @ A  # (L, R, K, K) each regression's projection on the directions the frame's FPs observe
+        hit = (G, Kinv, self.blend[prob.fp], self.steps[prob.fp, prob.axis], fit, np.maximum(count - dof, 1e-9), seen)
         self._masks[key] = hit
         if len(self._masks) > CACHED_MASKS:
             self._masks.popitem(last=False)
@@ -195,7 +200,7 @@ class Residual:
     def apply(self, prob, low: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Weights (R, K) = the blend ``low`` (R, K) plus its bank-span correction, and the field coefficients
         (P, 3) (None unless ``full``) for a non-trivial problem."""
-        G, Kinv, blend, th, fit, free = self._for_mask(prob)
+        G, Kinv, blend, th, fit, free, seen = self._for_mask(prob)
         A, t = prob.A, prob.t
         raw = t[None, :] - low @ A.T  # (R, M): each region's blend error
         e = soft_threshold(raw, th[None, :])
@@ -215,9 +220,9 @@ class Residual:
         a[still] = 0.0
         w = low + a
         if STEADY and self.prev is not None and self.prev.shape == w.shape:
-            seen = np.einsum("lr,lrkm,mj->rkj", p, G, A)  # (R, K, K) the regression's projection on observed directions
             d = w - self.prev
-            w -= STEADY * (d - np.einsum("rkj,rj->rk", seen, d)) * ~still[:, None]
+            observed = np.einsum("lr,lrkj,rj->rk", p, seen, d)  # the part of the change the FPs see
+            w -= STEADY * (d - observed) * ~still[:, None]
         self.prev = w.copy()
         if Kinv is None:
             return w, None
