@@ -47,6 +47,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from ..bank.layouts import LOWER_LIP, UPPER_LIP  # the lip FPs the field's fourth coordinate keeps apart
 from ..mpeg4.faps import FAPS, LINEAR
 
 MODES = ("off", "bank", "full")
@@ -71,8 +72,6 @@ GCV_COUNT = 1e-3  # components whose fit window weight is above this count as ob
 # blend's active set, and no FP sees them either way
 STEADY = 0.25
 CACHED_MASKS = 16
-UPPER_LIP = ("8.1", "8.5", "8.6", "8.9", "8.10", "2.2", "2.6", "2.7")
-LOWER_LIP = ("8.2", "8.7", "8.8", "2.3", "2.8", "2.9")
 
 
 def fapu_steps(bank) -> np.ndarray:
