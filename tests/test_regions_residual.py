@@ -302,3 +302,17 @@ def test_gltf_output_plays_the_bank_span_step_and_refuses_the_field(tmp_path):
     assert not (tmp_path / "x.glb").exists()
     assert prepare(fap, PlayOptions(), output=str(tmp_path / "y.glb")).solver.residual_step.mode == "bank"
     assert prepare(fap, PlayOptions(), output=str(tmp_path / "y.mp4")).solver.residual_step.mode == "full"
+
+
+def test_auto_falls_back_to_the_quadrants_on_a_face_without_brow_points(keybank):
+    import dataclasses
+
+    keep = np.array([not p.startswith("4.") for p in keybank.fp_ids])
+    browless = dataclasses.replace(keybank, fp_ids=tuple(np.asarray(keybank.fp_ids)[keep]),
+                                   fp_vertex=keybank.fp_vertex[keep])
+    browless.__dict__.pop("_layout_data", None)
+    browless.__dict__.pop("_layout_views", None)
+    with pytest.raises(ConfigError, match="layout 6 needs brow"):
+        browless.layout_data("6")
+    s = make_solver("ga", browless)
+    assert s.layout == "4" and s.R == 4

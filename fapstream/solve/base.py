@@ -76,7 +76,8 @@ def region_layout(bank: Bank, regions: str | bool | int) -> str | None:
     ``auto``: the quadrants with the brows apart (``6``) on key-expression banks, none on rig banks (measured on
     two faces with the residual step, see the README: ``6`` beats ``4`` on five of six sequences, ``8``,
     ``learned`` and whole-face solving lose; regions lose on a rig's own action units). ``on`` is ``4``, the
-    paper's quadrants; the other names are the layouts of :mod:`fapstream.bank.layouts`.
+    paper's quadrants (and ``auto``'s choice on a face without the brow or eye FPs ``6`` needs); the other names
+    are the layouts of :mod:`fapstream.bank.layouts`.
     """
     from ..bank.layouts import layout_names
 
@@ -84,7 +85,13 @@ def region_layout(bank: Bank, regions: str | bool | int) -> str | None:
         return DEFAULT_LAYOUT if regions else None
     word = str(regions).lower()
     if word == "auto":
-        return AUTO_LAYOUT if bank.meta.get("kind") != "rig" else None
+        if bank.meta.get("kind") == "rig":
+            return None
+        try:
+            bank.layout_data(AUTO_LAYOUT)
+        except ConfigError:  # a face without the FPs it needs (no brow or eye points): the quadrants always fit
+            return DEFAULT_LAYOUT
+        return AUTO_LAYOUT
     if word in ("off", "false", "no"):
         return None
     if word in ON_WORDS:
