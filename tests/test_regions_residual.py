@@ -316,3 +316,18 @@ def test_auto_falls_back_to_the_quadrants_on_a_face_without_brow_points(keybank)
         browless.layout_data("6")
     s = make_solver("ga", browless)
     assert s.layout == "4" and s.R == 4
+
+
+def test_a_bank_file_with_bad_stored_layout_weights_is_refused(keybank, tmp_path):
+    from fapstream.bank.bank import Bank
+    from fapstream.errors import BankError
+
+    path = tmp_path / "bank.npz"
+    keybank.save(path)
+    with np.load(path) as z:
+        members = {k: z[k] for k in z.files}
+    members["layout_6_weights"] = members["layout_6_weights"] * 2.0
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, **members)
+    with pytest.raises(BankError, match=r"bad\.npz: member 'layout_6_weights': region weights must be non-negative"):
+        Bank.load(bad)

@@ -296,10 +296,12 @@ class Bank:
         for member in sorted(m for m in z.members if m.startswith("layout_") and m.endswith("_weights")):
             name = member[len("layout_"):-len("_weights")]
             names = text(f"layout_{name}_names", 1)
-            stored[name] = LayoutData(name, z.array(member, kinds="f", shape=(V, len(names)), finite=True)
-                                      .astype(np.float32), names,
-                                      z.array(f"layout_{name}_fit", kinds="f", shape=(len(fp_ids), len(names)),
-                                              finite=True).astype(np.float64))
+            weights = z.array(member, kinds="f", shape=(V, len(names)), finite=True).astype(np.float32)
+            fit = z.array(f"layout_{name}_fit", kinds="f", shape=(len(fp_ids), len(names)), finite=True)
+            for key, a in ((member, weights), (f"layout_{name}_fit", fit)):
+                if len(names) and (a.min() < -1e-6 or not np.allclose(a.sum(axis=1), 1.0, atol=1e-3)):
+                    raise z.error(key, "region weights must be non-negative with rows summing to 1")
+            stored[name] = LayoutData(name, weights, names, fit.astype(np.float64))
         if stored:
             bank.__dict__["_layout_data"] = stored
         return bank
