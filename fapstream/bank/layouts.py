@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import ConfigError
-from .regions import REGION_NAMES, region_weights
+from .regions import REGION_NAMES, midline_x, region_weights
 
 SEAM = 0.3  # seam width of the geodesic layouts, in ES0
 SEAM_X = 0.12  # the left/right seam half-width of layout 8, in ES0 (as the quadrants')
@@ -100,12 +100,6 @@ def layout_data(bank, name: str) -> LayoutData:
 def fp_points(bank) -> dict[str, np.ndarray]:
     """FP id -> neutral position (3,)."""
     return {p: bank.neutral[v] for p, v in zip(bank.fp_ids, bank.fp_vertex)}
-
-
-def midline_x(fp: dict[str, np.ndarray]) -> float:
-    """x of the face's midline: the mean x of the midline FPs (as the quadrants use)."""
-    mids = [fp[k][0] for k in ("9.3", "8.1", "2.2", "2.1", "9.15") if k in fp]
-    return float(np.mean(mids)) if mids else 0.0
 
 
 @register_layout("4")

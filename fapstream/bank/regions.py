@@ -23,6 +23,12 @@ def smoothstep(t: np.ndarray) -> np.ndarray:
     return s * s * (3.0 - 2.0 * s)
 
 
+def midline_x(fp: Mapping[str, np.ndarray]) -> float:
+    """x of the face's midline: the mean x of the midline FPs present (0 without any)."""
+    mids = [fp[k][0] for k in ("9.3", "8.1", "2.2", "2.1", "9.15") if k in fp]
+    return float(np.mean(mids)) if mids else 0.0
+
+
 def region_weights(positions: np.ndarray, fp: Mapping[str, np.ndarray], fapu: Fapu,
                    seam_x: float = 0.12, seam_y: float = 0.35) -> np.ndarray:
     """(V, 4) float32 region weights for neutral ``positions`` (V, 3), in the order of REGION_NAMES.
@@ -30,8 +36,7 @@ def region_weights(positions: np.ndarray, fp: Mapping[str, np.ndarray], fapu: Fa
     The midline is the mean x of the midline FPs; the upper/lower split is at the nose tip's height.
     Seam half-widths are fractions of ES0 (left/right) and ENS0 (upper/lower).
     """
-    mids = [fp[k][0] for k in ("9.3", "8.1", "2.2", "2.1", "9.15") if k in fp]
-    x0 = float(np.mean(mids)) if mids else 0.0
+    x0 = midline_x(fp)
     if "9.3" in fp:
         y0 = float(fp["9.3"][1])
     else:

@@ -222,15 +222,15 @@ class Solver(ABC):
         self.layout = bank.layout  # the layout the (R, K) weights are blended with (R = 1: any)
         self.seed = int(seed)
         self.R = bank.regions.shape[1] if self.regions else 1
+        self.movable = self._movable(bank)
         mode = residual_mode(bank, residual, fields) if self.uses_regions else "off"
         self.residual_step = None
         if mode != "off":
             from .residual import Residual
 
-            self.residual_step = Residual(bank, layout, mode, residual_ridge, movable=self._movable(bank))
+            self.residual_step = Residual(bank, layout, mode, residual_ridge, movable=self.movable)
         self.adds_field = self.residual_step is not None and self.residual_step.adds_field
         self.options: dict = {}  # the checked options it was made with (make_solver fills it in)
-        self.movable = self._movable(bank)
         self.reset()
 
     @staticmethod

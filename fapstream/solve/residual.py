@@ -48,7 +48,7 @@ from collections import OrderedDict
 import numpy as np
 
 from ..bank.layouts import LOWER_LIP, UPPER_LIP  # the lip FPs the field's fourth coordinate keeps apart
-from ..mpeg4.faps import FAPS, LINEAR
+from ..mpeg4.motion import FapToMotion
 
 MODES = ("off", "bank", "full")
 AMAX = 8.0  # cap on a bank-span weight correction (a safety net; GCV_SOFTCAP keeps corrections far below it)
@@ -77,11 +77,8 @@ CACHED_MASKS = 16
 def fapu_steps(bank) -> np.ndarray:
     """(P, 3) model-unit step of one FAP unit on each FP component a linear FAP moves (0 where none does)."""
     q = np.zeros((bank.P, 3))
-    row = {p: i for i, p in enumerate(bank.fp_ids)}
-    for f in FAPS:
-        if f.kind == LINEAR and f.fp in row and f.direction is not None and f.unit:
-            axis = int(np.argmax(np.abs(f.direction)))
-            q[row[f.fp], axis] = max(q[row[f.fp], axis], bank.fapu.unit(f.unit))
+    for _, p, axis, scale in FapToMotion(bank.fp_ids, bank.fapu).components:
+        q[p, axis] = max(q[p, axis], abs(scale))
     return q
 
 
