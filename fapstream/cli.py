@@ -352,18 +352,36 @@ def _eval_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, default=120, help="length of the ground-truth sequence [120]")
     p.add_argument("--seed", type=int, default=0, help="random seed [0]")
     p.add_argument("--no-loo", action="store_true", help="skip leave-one-out")
+    p.add_argument("--seed-check", type=_seed_list, metavar="SEEDS",
+                   help="instead: the default against the old default on each sequence drawn with each of these "
+                        "seeds (comma-separated, e.g. 0,1,2,3,4): error ratios, their mean and worst, jitter")
     p.add_argument("--json", help="write the results as JSON")
     p.add_argument("--plot", help="write the GA fitness-over-generations plot (PNG)")
     _add_verbosity(p)
     return p
 
 
+def _seed_list(text: str) -> list[int]:
+    """Seeds from a comma-separated list (argparse type)."""
+    try:
+        seeds = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        seeds = []
+    if not seeds or any(x < 0 for x in seeds):
+        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, got {text!r}")
+    return seeds
+
+
 def _eval_run(args) -> int:
-    from .solve.evaluate import run_evaluation, truth_evaluation
+    from .solve.evaluate import run_evaluation, seed_check, truth_evaluation
 
     if args.truth:
         _, text = truth_evaluation(args.truth, _load_bank(args.bank or "default"), seed=args.seed,
                                    json_path=args.json)
+        print(text)
+        return 0
+    if args.seed_check:
+        _, text = seed_check(args.rig or ["default"], args.seed_check, frames=args.frames, json_path=args.json)
         print(text)
         return 0
     _, text = run_evaluation(args.rig or ["default"], frames=args.frames, seed=args.seed, loo=not args.no_loo,

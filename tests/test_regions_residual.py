@@ -331,3 +331,28 @@ def test_a_bank_file_with_bad_stored_layout_weights_is_refused(keybank, tmp_path
     np.savez(bad, **members)
     with pytest.raises(BankError, match=r"bad\.npz: member 'layout_6_weights': region weights must be non-negative"):
         Bank.load(bad)
+
+
+def test_seed_check_reports_the_default_against_the_old_one_per_seed(tmp_path, capsys):
+    import json
+
+    from fapstream.cli import main
+
+    out = tmp_path / "seeds.json"
+    assert main(["eval", "--seed-check", "0,3", "--frames", "16", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["seeds"] == [0, 3] and set(data["rigs"]["fapstream-head"]) == set(ev.SEQUENCES)
+    for name, entry in data["rigs"]["fapstream-head"].items():
+        ratios = [x["ratio"] for x in entry["per_seed"]]
+        assert [x["seed"] for x in entry["per_seed"]] == [0, 3]
+        assert all(abs(x["ratio"] - x["ga"] / x["old"]) < 1e-12 and x["jitter"] > 0 for x in entry["per_seed"])
+        assert entry["mean_ratio"] == pytest.approx(np.mean(ratios)) and entry["worst_ratio"] == max(ratios)
+        assert f"fapstream-head {name:<16}" in text
+    # the two seeds draw different sequences
+    seq = data["rigs"]["fapstream-head"]["sequence"]["per_seed"]
+    assert seq[0]["old"] != seq[1]["old"]
+    with pytest.raises(SystemExit) as e:
+        main(["eval", "--seed-check", "1,-2"])
+    assert e.value.code == 2
+    assert "--seed-check: expected comma-separated non-negative integers, got '1,-2'" in capsys.readouterr().err

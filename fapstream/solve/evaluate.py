@@ -338,6 +338,42 @@ def _eased(rig_bank: Bank, keys: np.ndarray, frames: int, hold: int) -> np.ndarr
 SEQUENCES = {"sequence": truth_sequence, "asymmetric": asymmetric_sequence, "new expressions": new_expression_sequence}
 
 
+def seed_check(rig_specs: list[str], seeds: list[int], frames: int = 120,
+               json_path: str | None = None) -> tuple[dict, str]:
+    """The default (``ga``) against the old default on each rig's key-expression bank, on each of
+    :data:`SEQUENCES` drawn with each seed: error ratio and jitter per seed, their mean and worst; returns
+    (data, text). The constants were chosen on seed 0, so the other seeds are the held-out check."""
+    from ..bank.bank import build_bank
+    from ..bank.sources import load_rig
+
+    pair = [v for v in VARIANTS if v[0] in ("ga", OLD_DEFAULT)]
+    data: dict = {"frames": frames, "seeds": list(seeds), "rigs": {}}
+    head = f"{'rig':<14} {'sequence':<16}" + "".join(f" {'seed ' + str(s):>13}" for s in seeds)
+    head += f" {'mean':>6} {'worst':>6} {'max jit':>7}"
+    lines = [f"seed check: error of ga (default) / error of {OLD_DEFAULT!r}, key-expression banks "
+             f"({frames} frames); in brackets ga's jitter relative to the truth's", head, "-" * len(head)]
+    for spec in rig_specs:
+        rig = load_rig(spec)
+        rb, kb = build_bank(rig, "rig"), build_bank(rig, "default")
+        entry = {}
+        for name, make in SEQUENCES.items():
+            per_seed = []
+            for s in seeds:
+                rows = {r.name: r for r in sequence_eval(kb, make(rb, kb, frames, s), pair, seed=s, floors=False)}
+                new, old = rows["ga"], rows[OLD_DEFAULT]
+                per_seed.append({"seed": s, "ga": new.rel, "old": old.rel, "ratio": new.rel / max(old.rel, 1e-12),
+                                 "jitter": new.extra["jitter"], "old_jitter": old.extra["jitter"]})
+            ratios = [x["ratio"] for x in per_seed]
+            entry[name] = {"per_seed": per_seed, "mean_ratio": float(np.mean(ratios)),
+                           "worst_ratio": float(np.max(ratios)), "worst_jitter": max(x["jitter"] for x in per_seed)}
+            cells = "".join(f" {x['ratio']:>6.2f} ({x['jitter']:>4.2f})" for x in per_seed)
+            lines.append(f"{rig.name:<14} {name:<16}{cells} {np.mean(ratios):>6.2f} {np.max(ratios):>6.2f} "
+                         f"{entry[name]['worst_jitter']:>7.2f}")
+        data["rigs"][rig.name] = entry
+    _write_json(data, json_path)
+    return data, "\n".join(lines)
+
+
 def plot_history(histories: dict, path: str, title: str = "GA fitness over generations") -> None:
     """Write a small line chart (PNG) of best fitness per generation; one line per region of ga-paper."""
     from PIL import Image, ImageDraw
@@ -373,8 +409,6 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
                    json_path: str | None = None, plot_path: str | None = None) -> tuple[dict, str]:
     """The whole evaluation on each rig's two banks (rig units, key expressions), on each of :data:`SEQUENCES`;
     returns (data, text)."""
-    import json
-
     from ..bank.bank import build_bank
     from ..bank.sources import load_rig
 
@@ -414,17 +448,24 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
             hist = fitness_history(kb, target, seed=seed)
             plot_history(hist, plot_path, f"ga-paper on the {rig.name} key-expression bank: best fitness")
             data["fitness_history"] = {k: np.asarray(v).tolist() for k, v in hist.items()}
-    if json_path:
-        from ..util.atomic import atomic_path
-
-        with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
-            json.dump(data, fh, indent=1)
+    _write_json(data, json_path)
     return data, "\n\n".join(text)
+
+
+def _write_json(data: dict, path: str | None) -> None:
+    """Write evaluation data as JSON, atomically (nothing half-written), when a path is given."""
+    if not path:
+        return
+    import json
+
+    from ..util.atomic import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+        json.dump(data, fh, indent=1)
 
 
 def truth_evaluation(meshes: str, bank: Bank, seed: int = 0, json_path: str | None = None) -> tuple[dict, str]:
     """Accuracy, jitter and warm start of every solver on a ground-truth mesh sequence (.npz ``positions``)."""
-    import json
     import os
 
     from ..errors import FapstreamError
@@ -447,9 +488,5 @@ def truth_evaluation(meshes: str, bank: Bank, seed: int = 0, json_path: str | No
             "sequence": [r.as_dict() for r in rows], "warm_start": [r.as_dict() for r in warm]}
     text = (format_table(rows, f"{meshes} on bank {bank.name} ({len(truth)} frames), jitter relative to the truth's")
             + "\n\n" + format_table(warm, "warm start"))
-    if json_path:
-        from ..util.atomic import atomic_path
-
-        with atomic_path(json_path) as tmp, open(tmp, "w") as fh:
-            json.dump(data, fh, indent=1)
+    _write_json(data, json_path)
     return data, text
