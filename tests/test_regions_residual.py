@@ -2,6 +2,8 @@
 the weights, exact neutral on an all-zero frame, no explosion on a localised bank, never worse than the blend on
 a rig bank, better than it on a key-expression bank, and the solved records rebuild the solver's meshes."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from toyface import toy_rig
@@ -95,10 +97,13 @@ def test_regions_option_picks_a_layout(keybank, regions, R):
 
 
 def test_regions_and_residual_options_are_checked(keybank, rigbank):
-    with pytest.raises(ConfigError, match="regions: expected one of auto, on, off, 4, 6, 8, learned, True, False"):
+    with pytest.raises(ConfigError, match="regions: expected one of auto, on, off, 4, 6, 8, learned, got '12'"):
         make_solver("ga", keybank, regions="12")
-    with pytest.raises(ConfigError, match="residual: expected one of auto, off, bank, full"):
+    with pytest.raises(ConfigError, match="residual: expected one of auto, off, bank, full, got 'on'"):
         make_solver("ga", keybank, residual="on")
+    # YAML, in a config or a --solver-option value, reads off as false
+    assert make_solver("ga", keybank, residual=False).residual_step is None
+    assert make_solver("ga", keybank, regions=False).regions is False
     assert make_solver("ga", keybank).residual_step.mode == "full"  # auto: on for key expressions
     assert make_solver("ga", rigbank).residual_step is None  # auto: off for a rig's own units
     assert make_solver("ga-paper", keybank).residual_step is None and make_solver("nnls", keybank).residual_step is None
@@ -227,9 +232,8 @@ def test_evaluation_sequences_and_floors(rigbank, keybank):
 def test_residual_stays_plausible_on_partial_sample_streams(sample):
     """Real streams, most of them sending only some FAPs: with the residual step no vertex moves more than 1.5x
     the larger of the blend's own largest motion and the largest FP motion the frame asks for, plus 1 % of ES0
-    (ten FAP units: below what the stream resolves). Measured on the built-in head: at most 1.16x."""
-    from pathlib import Path
-
+    (ten FAP units: below what the stream resolves). Measured on the built-in head: at most 1.15x on frames that
+    move more than 2 % of ES0."""
     from fapstream.bank.sources import load_bank
     from fapstream.mpeg4.fapfile import open_fap
 
@@ -277,6 +281,16 @@ def test_weight_only_players_keep_the_residual_in_the_banks_span(keybank):
         make_solver("ga", keybank, fields=False, residual="full")
 
 
+def test_residual_and_regions_off_from_the_command_line(tmp_path):
+    from fapstream.cli import main
+
+    out = tmp_path / "f_%04d.png"
+    fap = Path(__file__).resolve().parent.parent / "samples" / "smile.fap"
+    assert main([str(fap), "-o", str(out), "--frames", "5:6", "--size", "64x64",
+                 "--solver-option", "residual=off", "--solver-option", "regions=off"]) == 0
+    assert (tmp_path / "f_0000.png").is_file()
+
+
 def test_bank_preview_regions_cli(tmp_path, capsys):
     from fapstream.cli import main
 
@@ -291,8 +305,6 @@ def test_bank_preview_regions_cli(tmp_path, capsys):
 
 
 def test_gltf_output_plays_the_bank_span_step_and_refuses_the_field(tmp_path):
-    from pathlib import Path
-
     from fapstream.pipeline.play import PlayOptions, play
     from fapstream.pipeline.prepare import prepare
 

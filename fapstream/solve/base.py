@@ -111,7 +111,7 @@ def residual_mode(bank: Bank, residual: str, fields: bool = True) -> str:
     key-expression banks and ``off`` on rig banks (where the blend already fits to the stream's precision and
     the step changes nothing: measured, see the README). ``fields=False`` is for players whose frames travel
     as bank weights alone (a glTF animation, the live viewer): ``auto`` is then ``bank``, and ``full`` an error."""
-    word = str(residual).lower()
+    word = "off" if residual is False else str(residual).lower()
     if word == "auto":
         return "off" if bank.meta.get("kind") == "rig" else "full" if fields else "bank"
     if word == "full" and not fields:
@@ -169,7 +169,9 @@ class Param:
 
         if self.choices:
             if not any(value == c and type(value) is type(c) for c in self.choices):  # 1 is not True here
-                raise ConfigError(f"{where}: expected one of {', '.join(dict.fromkeys(map(str, self.choices)))}, "
+                # booleans are there as YAML's reading of on/off, which the list already names
+                named = (str(c) for c in self.choices if not isinstance(c, bool))
+                raise ConfigError(f"{where}: expected one of {', '.join(dict.fromkeys(named))}, "
                                   f"got {short_repr(value)}")
             return value
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
@@ -191,7 +193,7 @@ def _region_choices() -> tuple:
 
 
 REGION_CHOICES = _region_choices()
-RESIDUAL_CHOICES = ("auto", "off", "bank", "full")
+RESIDUAL_CHOICES = ("auto", "off", "bank", "full", False)  # YAML (a config, --solver-option) reads off as false
 
 
 class Solver(ABC):

@@ -9,7 +9,7 @@
    over the components c the frame constrains; u are the components a FAP could move but the stream leaves
    free (they stay where the blend puts them), D_r a the vertex motion the correction makes over the region's
    skin, s the mean diagonal of the region's normal matrix (``mu`` = MESH, 0.008). ``lam`` is chosen per frame
-   and region from a ladder (:data:`RIDGE_LADDER` times ``residual_ridge``, 5e-4 down to 1e-6) by generalised
+   and region from a ladder (:data:`RIDGE_LADDER` times ``residual_ridge``, 0.5 down to 1e-6) by generalised
    cross-validation, RSS / (n - tr(A G))^4 over the region's n observed components, with a soft penalty on
    corrections beyond ~3 in weight; the ladder's answers are blended by that score (so the choice is continuous
    in the targets). A single ridge is either too strong for the cancelling combinations a one-sided unit needs
@@ -61,8 +61,11 @@ UNSAID = 1.0  # weight of keeping an unsaid component (one the stream's FAPs lea
 MESH = 0.008  # weight (relative, like the ridge) of the vertex motion a correction makes over its region
 # the ridge is chosen per frame and region from a ladder (multiples of ``residual_ridge``) by generalised
 # cross-validation: the ridge that shrinks cancelling combinations of entries (the ones a one-sided unit on a
-# key-expression bank needs) is too strong where the FPs pin them, and too weak where they do not
-RIDGE_LADDER = (1.0, 0.1, 0.01, 0.002)
+# key-expression bank needs) is too strong where the FPs pin them, and too weak where they do not. The heavy
+# rungs (10-1000) leave a unit outside the bank's span (a lip roll on ICT-FaceKit) to the smooth field instead
+# of a cancelling combination that moves the jaw; they were added on five seeds of each evaluation sequence
+# (``fapplay eval --seed-check 0,1,2,3,4``), not on the evaluation's own seed alone
+RIDGE_LADDER = (1000.0, 100.0, 10.0, 1.0, 0.1, 0.01, 0.002)
 GCV_POWER = 4.0  # score = RSS / (n - dof) ** GCV_POWER (2 is plain GCV; higher favours fewer degrees of freedom)
 GCV_SHARPNESS = 4.0  # the ladder's corrections are blended with weights score ** -GCV_SHARPNESS (continuous in t)
 GCV_SOFTCAP = 3.0  # a correction with weights beyond ~this is implausible: its score grows as exp((max|a| / cap)^4)
