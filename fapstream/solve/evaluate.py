@@ -342,7 +342,8 @@ def seed_check(rig_specs: list[str], seeds: list[int], frames: int = 120,
                json_path: str | None = None) -> tuple[dict, str]:
     """The default (``ga``) against the old default on each rig's key-expression bank, on each of
     :data:`SEQUENCES` drawn with each seed: error ratio and jitter per seed, their mean and worst; returns
-    (data, text). The constants were chosen on seed 0, so the other seeds are the held-out check."""
+    (data, text). The residual step's constants were chosen on seeds 0-4 at most (the README says which), so
+    seeds beyond them are the held-out check."""
     from ..bank.bank import build_bank
     from ..bank.sources import load_rig
 
