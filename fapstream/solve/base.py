@@ -74,7 +74,7 @@ def region_layout(bank: Bank, regions: str | bool | int) -> str | None:
     """The region layout a ``regions`` option asks for on ``bank``, or None for one blend of the whole face.
 
     ``auto``: the quadrants with the brows apart (``6``) on key-expression banks, none on rig banks (measured on
-    two faces with the residual step, see the README: ``6`` beats ``4`` on five of six sequences, ``8``,
+    two faces with the residual step, see the README: ``6`` beats ``4`` on four of six sequences, ``8``,
     ``learned`` and whole-face solving lose; regions lose on a rig's own action units). ``on`` is ``4``, the
     paper's quadrants (and ``auto``'s choice on a face without the brow or eye FPs ``6`` needs); the other names
     are the layouts of :mod:`fapstream.bank.layouts`.
@@ -111,7 +111,7 @@ def residual_mode(bank: Bank, residual: str, fields: bool = True) -> str:
     key-expression banks and ``off`` on rig banks (where the blend already fits to the stream's precision and
     the step changes nothing: measured, see the README). ``fields=False`` is for players whose frames travel
     as bank weights alone (a glTF animation, the live viewer): ``auto`` is then ``bank``, and ``full`` an error."""
-    word = "off" if residual is False else str(residual).lower()
+    word = str(residual).lower()
     if word == "auto":
         return "off" if bank.meta.get("kind") == "rig" else "full" if fields else "bank"
     if word == "full" and not fields:
@@ -168,10 +168,10 @@ class Param:
         from ..util.text import short_repr
 
         if self.choices:
+            if isinstance(value, bool) and ("on" if value else "off") in self.choices:
+                value = "on" if value else "off"  # YAML (a config, a --solver-option value) reads on/off as booleans
             if not any(value == c and type(value) is type(c) for c in self.choices):  # 1 is not True here
-                # booleans are there as YAML's reading of on/off, which the list already names
-                named = (str(c) for c in self.choices if not isinstance(c, bool))
-                raise ConfigError(f"{where}: expected one of {', '.join(dict.fromkeys(named))}, "
+                raise ConfigError(f"{where}: expected one of {', '.join(dict.fromkeys(map(str, self.choices)))}, "
                                   f"got {short_repr(value)}")
             return value
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
@@ -189,11 +189,11 @@ def _region_choices() -> tuple:
 
     names = layout_names()
     # a config's YAML reads regions: 4 as a number
-    return ("auto", "on", "off", *names, *(int(n) for n in names if n.isdigit()), True, False)
+    return ("auto", "on", "off", *names, *(int(n) for n in names if n.isdigit()))
 
 
 REGION_CHOICES = _region_choices()
-RESIDUAL_CHOICES = ("auto", "off", "bank", "full", False)  # YAML (a config, --solver-option) reads off as false
+RESIDUAL_CHOICES = ("auto", "off", "bank", "full")
 
 
 class Solver(ABC):

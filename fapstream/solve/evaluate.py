@@ -338,15 +338,21 @@ def _eased(rig_bank: Bank, keys: np.ndarray, frames: int, hold: int) -> np.ndarr
 SEQUENCES = {"sequence": truth_sequence, "asymmetric": asymmetric_sequence, "new expressions": new_expression_sequence}
 
 
+def rig_banks(spec: str) -> tuple:
+    """A rig by its word and its two evaluation banks: (rig, rig-unit bank, key-expression bank)."""
+    from ..bank.bank import build_bank
+    from ..bank.sources import load_rig
+
+    rig = load_rig(spec)
+    return rig, build_bank(rig, "rig"), build_bank(rig, "default")
+
+
 def seed_check(rig_specs: list[str], seeds: list[int], frames: int = 120,
                json_path: str | None = None) -> tuple[dict, str]:
     """The default (``ga``) against the old default on each rig's key-expression bank, on each of
     :data:`SEQUENCES` drawn with each seed: error ratio and jitter per seed, their mean and worst; returns
     (data, text). The residual step's constants were chosen on seeds 0-4 at most (the README says which), so
     seeds beyond them are the held-out check."""
-    from ..bank.bank import build_bank
-    from ..bank.sources import load_rig
-
     pair = [v for v in VARIANTS if v[0] in ("ga", OLD_DEFAULT)]
     data: dict = {"frames": frames, "seeds": list(seeds), "rigs": {}}
     head = f"{'rig':<14} {'sequence':<16}" + "".join(f" {'seed ' + str(s):>13}" for s in seeds)
@@ -354,8 +360,7 @@ def seed_check(rig_specs: list[str], seeds: list[int], frames: int = 120,
     lines = [f"seed check: error of ga (default) / error of {OLD_DEFAULT!r}, key-expression banks "
              f"({frames} frames); in brackets ga's jitter relative to the truth's", head, "-" * len(head)]
     for spec in rig_specs:
-        rig = load_rig(spec)
-        rb, kb = build_bank(rig, "rig"), build_bank(rig, "default")
+        rig, rb, kb = rig_banks(spec)
         entry = {}
         for name, make in SEQUENCES.items():
             per_seed = []
@@ -410,14 +415,10 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
                    json_path: str | None = None, plot_path: str | None = None) -> tuple[dict, str]:
     """The whole evaluation on each rig's two banks (rig units, key expressions), on each of :data:`SEQUENCES`;
     returns (data, text)."""
-    from ..bank.bank import build_bank
-    from ..bank.sources import load_rig
-
     data: dict = {"frames": frames, "seed": seed, "rigs": {}}
     text = []
     for spec in rig_specs:
-        rig = load_rig(spec)
-        rb, kb = build_bank(rig, "rig"), build_bank(rig, "default")
+        rig, rb, kb = rig_banks(spec)
         truths = {name: make(rb, kb, frames, seed) for name, make in SEQUENCES.items()}
         truth = truths["sequence"]
         entry = {}
