@@ -33,3 +33,7 @@ class ConfigError(FapstreamError, ValueError):
 
 class RenderError(FapstreamError, RuntimeError):
     """Rendering or encoding failed (no GL platform, no codec, unwritable output)."""
+
+
+class MissingDependency(FapstreamError, ImportError):
+    """An optional dependency a feature needs is not installed: the message names the pip command that adds it."""

@@ -27,9 +27,9 @@ def main() -> None:
     """Print the timings."""
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["FAPSTREAM_CACHE"] = tmp
-        from fapstream.head import build as head
         from fapstream.bank import sources
         from fapstream.bank.bank import build_bank
+        from fapstream.head import build as head
 
         bank, cold = timed(lambda: sources.load_bank("default"))
         print(f"default bank ({bank.K} entries, {bank.V} vertices), nothing cached: {cold:6.2f} s "

@@ -77,13 +77,13 @@ def play_seconds(fap: str, out: str, size: str, bank: str, numba_cache: str) -> 
 
 
 class _Cache:
-    """A numba cache folder, seen through fapstream.solve.jit (which reads NUMBA_CACHE_DIR when asked)."""
+    """A numba cache folder, seen through fapstream.solvers.jit (which reads NUMBA_CACHE_DIR when asked)."""
 
     def __init__(self, folder: str):
         self.folder = folder
 
     def _call(self, fn, *args):
-        from fapstream.solve import jit
+        from fapstream.solvers import jit
 
         old = os.environ.get("NUMBA_CACHE_DIR")
         os.environ["NUMBA_CACHE_DIR"] = self.folder
@@ -129,7 +129,7 @@ def measure(fap_path: str, size: str = "640x480", bank: str = "default", runs: i
         warm_ref = _Cache(os.path.join(tmp, "warm"))
         env = _env(warm_ref.folder)
         env["FAPSTREAM_KERNELS"] = "compiled"
-        _python("from fapstream.solve import jit; jit.compile_into_cache()", env)
+        _python("from fapstream.solvers import jit; jit.compile_into_cache()", env)
         play_seconds(fap_path, out, size, bank, warm_ref.folder)  # disk caches, ffmpeg, GL: all warm
         rows = []
         for i in range(runs):
@@ -163,8 +163,8 @@ def kernel_costs(fap_path: str, bank: str = "default", repeat: int = 3) -> dict:
     from fapstream.bank.sources import load_bank
     from fapstream.mpeg4 import read_fap
     from fapstream.mpeg4.motion import FapToMotion
-    from fapstream.solve import jit
-    from fapstream.solve.base import make_solver
+    from fapstream.solvers import jit
+    from fapstream.solvers.base import make_solver
 
     b = load_bank(bank)
     conv = FapToMotion(b.fp_ids, b.fapu)

@@ -52,6 +52,7 @@ def main() -> None:
         print(json.dumps(child(fap, out, bank, wo == "1")))
         return
     from bench_play import make_clip
+
     from fapstream.bank.sources import load_bank
     from fapstream.gltf.writer import write_gltf
 
@@ -76,11 +77,11 @@ def main() -> None:
           "fresh process each")
     print(f"{'face':<14} {'.glb s':>7} {'.glb MB':>8} {'weights-only s':>15} {'KB':>6} {'.mp4 s':>7} {'.mp4 MB':>8} "
           f"{'glb/mp4 time':>13}")
-    for label, bank, glb, light, mp4, sizes in rows:
+    for label, _bank, glb, light, mp4, _sizes in rows:
         print(f"{label:<14} {glb['seconds']:>7.1f} {glb['bytes'] / 1e6:>8.1f} {light['seconds']:>15.1f} "
               f"{light['bytes'] / 1e3:>6.0f} {mp4['seconds']:>7.1f} {mp4['bytes'] / 1e6:>8.2f} "
               f"{glb['seconds'] / mp4['seconds']:>13.2f}")
-    for label, bank, glb, light, mp4, sizes in rows:
+    for label, bank, _glb, _light, _mp4, sizes in rows:
         print(f"{label}: bank export ({bank.K} entries, {bank.V} vertices) {sizes['split'] / 1e6:.1f} MB with "
               f"region-split targets, {sizes['whole'] / 1e6:.1f} MB with whole-entry targets "
               f"(split costs {sizes['split'] / sizes['whole']:.2f}x)")

@@ -127,8 +127,9 @@ def main() -> None:
     lat = r["latency_ms"]
     print(f"live soak: {args.minutes:g} min at 25 fps ({r['frames']} frames), built-in head, solver ga; 3 viewers "
           f"(2 fast, 1 reading every 250 ms); 2 cores, sender and viewers in one process, the server in another")
-    print(f"latency send -> fast viewer: median {lat['median']:.1f} ms, p99 {lat['p99']:.1f} ms, max {lat['max']:.1f} ms "
-          f"(goals 40 / 100 ms); server side (arrival -> message): median {r['server_latency_ms']['median']} ms, "
+    print(f"latency send -> fast viewer: median {lat['median']:.1f} ms, p99 {lat['p99']:.1f} ms, "
+          f"max {lat['max']:.1f} ms (goals 40 / 100 ms); server side (arrival -> message): "
+          f"median {r['server_latency_ms']['median']} ms, "
           f"p99 {r['server_latency_ms']['p99']} ms")
     print(f"frames dropped by the fast viewers: {r['fast_drops']} (goal 0), in order: {r['in_order']}; the slow "
           f"viewer received {r['slow_received']} of {r['frames']} (the newest each time, never a queue)")

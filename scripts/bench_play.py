@@ -81,15 +81,17 @@ def run_fapplay(fap: str, size: str, workers: str, bank: str = "default") -> dic
 def _solved(fap: str, tmp: str, spec: str = "default"):
     from fapstream.bank.sources import load_bank
     from fapstream.mpeg4 import open_fap
-    from fapstream.pipeline.frames import SolvedFrames, solve_stream
-    from fapstream.solve.base import make_solver
+    from fapstream.pipeline.frames import SolvedFrames, new_stream, solve_into
+    from fapstream.solvers.base import make_solver
 
     bank = load_bank(spec)
     bank_path = os.path.join(tmp, "bank.npz")
     bank.save(bank_path)
     with open_fap(fap) as r:
         frames = list(r)
-    solved = solve_stream(bank, bank_path, make_solver("ga", bank), frames, len(frames), os.path.join(tmp, "rec.bin"))
+    solver = make_solver("ga", bank)
+    stream = new_stream(bank, bank_path, solver, len(frames), os.path.join(tmp, "rec.bin"))
+    solved = solve_into(stream, bank, solver, frames)
     return bank, SolvedFrames(solved)
 
 
@@ -217,7 +219,7 @@ def main() -> None:
         print(f"{'face':<16} {'fapplay frames/s':>17} {'workers':>8} {'render-only frames/s':>21} {'ratio':>6}")
         for label, f, c in rows:
             print(f"{label:<16} {f['fps']:>17.1f} {f['workers']:>8} {c['fps']:>21.1f} {f['fps'] / c['fps']:>6.2f}")
-        for label, f, c in rows:
+        for label, _f, c in rows:
             # a ratio of 0.9 leaves 11 % of the loop's time for everything else, start-up included
             print(f"{label}: the renderer's start-up alone (fresh process: GL stack import, context, shaders, first "
                   f"frame) {c['startup_s']:.2f} s = {c['startup_s'] / c['seconds']:.2f} of the loop's "
@@ -243,11 +245,14 @@ def main() -> None:
         mem_long = child(["fapplay", long_, args.long_size, "auto"])
     print(f"long clip: {args.frames} frames at {args.size}, built-in head (bank 'default'), solver ga; 2-core machine")
     print(f"{'pipeline':<34} {'frames/s':>9} {'frames':>7} {'seconds':>8}")
-    print(f"{'fapplay (everything, ' + str(fap['workers']) + ' workers)':<34} {fap['fps']:>9.1f} {fap['frames']:>7} {fap['seconds']:>8.1f}")
-    print(f"{'ceiling: render only, ' + str(ceil['workers']) + ' workers':<34} {ceil['fps']:>9.1f} {ceil['frames']:>7} {ceil['seconds']:>8.1f}")
+    print(f"{'fapplay (everything, ' + str(fap['workers']) + ' workers)':<34} {fap['fps']:>9.1f} "
+          f"{fap['frames']:>7} {fap['seconds']:>8.1f}")
+    print(f"{'ceiling: render only, ' + str(ceil['workers']) + ' workers':<34} {ceil['fps']:>9.1f} "
+          f"{ceil['frames']:>7} {ceil['seconds']:>8.1f}")
     if ceil1 is not ceil:
         print(f"{'render only, 1 process':<34} {ceil1['fps']:>9.1f} {ceil1['frames']:>7} {ceil1['seconds']:>8.1f}")
-    print(f"{'naive serial (pyrender defaults)':<34} {naive['fps']:>9.1f} {naive['frames']:>7} {naive['seconds']:>8.1f}")
+    print(f"{'naive serial (pyrender defaults)':<34} {naive['fps']:>9.1f} {naive['frames']:>7} "
+          f"{naive['seconds']:>8.1f}")
     print(f"fapplay / ceiling = {fap['fps'] / ceil['fps']:.2f}   fapplay / naive = {fap['fps'] / naive['fps']:.2f}   "
           f"(solve {fap['solve_s']:.2f} s = {1000 * fap['solve_s'] / fap['frames']:.2f} ms/frame)")
     print(f"peak RSS (largest process), {args.long_size}: {mem_s['frames']} frames {mem_s['peak_mb']:.0f} MB, "

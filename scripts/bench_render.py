@@ -216,7 +216,7 @@ def main(argv=None) -> int:
             tri = next(iter(res.values()))["triangles"]
             cells = " | ".join(f"{res[m]['fps']:10.1f}" for m in modes)
             shown = []
-            for name, mode in ratios:
+            for _name, mode in ratios:
                 if "pyrender" not in res:
                     shown.append("")
                     continue

@@ -20,9 +20,9 @@ import numpy as np  # noqa: E402
 from fapstream.bank.encode import FapEncoder  # noqa: E402
 from fapstream.bank.sources import load_bank  # noqa: E402
 from fapstream.mpeg4.motion import FapToMotion  # noqa: E402
-from fapstream.solve.base import make_solver  # noqa: E402
-from fapstream.solve.evaluate import fap_targets  # noqa: E402
-from fapstream.solve.reference import literal_paper_ga  # noqa: E402
+from fapstream.solvers.base import make_solver  # noqa: E402
+from fapstream.solvers.evaluate import fap_targets  # noqa: E402
+from fapstream.solvers.reference import literal_paper_ga  # noqa: E402
 
 
 def targets(bank, n, seed=0):
@@ -73,11 +73,11 @@ def main() -> None:
             rows.append((label, rate(s.solve, tg, repeat=3)))
             if name == "ga" and not opts and s.residual_step is not None and s.residual_step.adds_field:
                 coef = next(c for c in (s.solve(t).coef for t in tg) if c is not None)
-                rows.append(("  its smooth field made into vertices (render side, per frame)", rate(lambda c: s.field(c, np.float32),
-                                                                             [coef] * 50, repeat=3)))
+                rows.append(("  its smooth field made into vertices (render side, per frame)",
+                             rate(lambda c, s=s: s.field(c, np.float32), [coef] * 50, repeat=3)))
         paper = make_solver("ga-paper", bank, seed=0)
 
-        def literal(t):
+        def literal(t, bank=bank, paper=paper):
             prob = paper.problem(t, t.mask)
             literal_paper_ga(bank, prob, paper.draw(paper.R), paper.movable, paper.R, paper.wcap)
 

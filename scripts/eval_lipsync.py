@@ -31,10 +31,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from collections import Counter
 import os
 import tempfile
 import time
+from collections import Counter
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -129,7 +129,7 @@ def frame_visemes(phones, duration):
     """Dominant viseme of each 1/FPS frame: the viseme whose phones overlap the frame most."""
     n = int(np.ceil(duration * FPS))
     cover = np.zeros((n, 15))
-    for p, v in zip(phones, visemes(phones)):
+    for p, v in zip(phones, visemes(phones), strict=True):
         k0, k1 = int(p.start * FPS), min(int(np.ceil(p.end * FPS)), n)
         for k in range(k0, k1):
             cover[k, v] += max(0.0, min(p.end, (k + 1) / FPS) - max(p.start, k / FPS))
@@ -215,7 +215,7 @@ def closures(sentences, folder) -> dict:
     from fapstream.speech.stream import write_phones_fap
 
     bank = load_bank("default")
-    fp = dict(zip(bank.fp_ids, bank.fp_vertex))
+    fp = dict(zip(bank.fp_ids, bank.fp_vertex, strict=True))
     tol = 0.02 * bank.fapu.MNS0
     out = {"truth": [0, 0], "transcript": [0, 0]}
     for k, text in enumerate(sentences):

@@ -23,6 +23,8 @@ SIZE = (480, 368)
 def main() -> None:
     """Render both frames and write the picture."""
     from browser import iou, render_glb, silhouette
+    from test_gltf_browser import _turned_frame
+
     from fapstream.bank.sources import load_bank
     from fapstream.gltf.rebuild import GltfFile
     from fapstream.pipeline.options import PlayOptions
@@ -30,7 +32,6 @@ def main() -> None:
     from fapstream.pipeline.prepare import framing_vertices
     from fapstream.render import Renderer, RenderSettings, save_png
     from fapstream.render.sheet import tile
-    from test_gltf_browser import _turned_frame
 
     bank = load_bank("default")
     with tempfile.TemporaryDirectory() as tmp:
@@ -42,7 +43,8 @@ def main() -> None:
         settings = RenderSettings(width=SIZE[0], height=SIZE[1], background=BG)
         with Renderer(bank.faces, bank.neutral, bank.face_part, bank.part_names, settings, framing_vertices(bank)) as r:
             ours, cam = r.render(mesh), r.camera
-        theirs = render_glb(glb, i / 25.0, cam.pose, cam.yfov, cam.aspect, cam.znear, cam.zfar, size=SIZE, background=BG)
+        theirs = render_glb(glb, i / 25.0, cam.pose, cam.yfov, cam.aspect, cam.znear, cam.zfar, size=SIZE,
+                            background=BG)
     score = iou(silhouette(ours, BG), silhouette(theirs, BG))
     out = ROOT / "docs" / "img" / "gltf_browser.png"
     save_png(tile([theirs, ours], [f"three.js in Chromium, frame {i} (IoU {score:.3f})", "fapstream (OpenGL)"],

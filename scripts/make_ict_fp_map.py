@@ -23,10 +23,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from fapstream.importers import ict  # noqa: E402
 from fapstream.face.fpcheck import check_fp_map  # noqa: E402
+from fapstream.importers import ict  # noqa: E402
 from fapstream.mpeg4.fapu import fapu_from_points  # noqa: E402
 from fapstream.mpeg4.fdp import FP_IDS, feature_point  # noqa: E402
+from fapstream.util.geometry import vertex_normals  # noqa: E402
 
 # README_ICT-FaceKit.md, "Left/Right extended jawline" (left: chin -> ear, right: ear -> chin)
 JAWLINE = {
@@ -57,23 +58,15 @@ class Deriver:
         self.N = self.meshes.neutral.vertices  # (V, 3)
         with open(folder / "vertex_indices.json", encoding="utf-8") as fh:
             self.lm = json.load(fh)["idx_to_landmark_verts"]  # 68 vertex ids
-        geo = ict._geometry_of(self.meshes.neutral.face_poly)
+        geo = ict.geometry_of(self.meshes.neutral.face_poly)
         faces = self.meshes.neutral.faces
         self.face_tris = faces[geo == list(ict.GEOMETRIES).index("face")]
         self.face_ids = np.arange(ict.FACE_AREA[0], ict.FACE_AREA[1] + 1)
-        self.normals = self._vertex_normals(faces)  # (V, 3)
+        self.normals = vertex_normals(self.N, faces)  # (V, 3)
         self.fp: dict[str, int] = {}
         self.why: dict[str, str] = {}
         for name, (left, right) in PAIRS.items():  # ICT's landmark sides, checked rather than assumed
             assert self.N[self.lm[left], 0] > 0 > self.N[self.lm[right], 0], name
-
-    def _vertex_normals(self, tris: np.ndarray) -> np.ndarray:
-        T = self.N[tris]
-        fn = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
-        vn = np.zeros_like(self.N)
-        for k in range(3):
-            np.add.at(vn, tris[:, k], fn)
-        return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
 
     def put(self, pid: str, v: int, why: str) -> None:
         """Map FDP point ``pid`` to vertex ``v``, with the reason written into the YAML."""
@@ -125,7 +118,7 @@ class Deriver:
         self.put("8.4", lm(48), "Multi-PIE 48: right outer lip corner")
         self.put("8.10", lm(52), "Multi-PIE 52: left Cupid's bow peak")
         self.put("8.9", lm(50), "Multi-PIE 50: right Cupid's bow peak")
-        for pid, side, lms in (("8.5", "L", OUTER_UPPER["L"]), ("8.6", "R", OUTER_UPPER["R"]),
+        for pid, _side, lms in (("8.5", "L", OUTER_UPPER["L"]), ("8.6", "R", OUTER_UPPER["R"]),
                                ("8.7", "L", OUTER_LOWER["L"]), ("8.8", "R", OUTER_LOWER["R"])):
             v = self.nearest(self.arc_midpoint(lms), self.face_ids)
             self.put(pid, v, f"face vertex nearest the half-arc-length point of the landmark contour "
@@ -213,7 +206,7 @@ class Deriver:
 
     def group5(self) -> None:
         """Cheeks (proportional estimates: the mesh has no marks there)."""
-        for side, s, bone, cheek, outer, low_lid, corner in (
+        for _side, _s, bone, cheek, outer, low_lid, corner in (
             ("L", 1, "5.3", "5.1", "3.7", "3.3", "8.3"), ("R", -1, "5.4", "5.2", "3.12", "3.4", "8.4"),
         ):
             y_lid, y_nose = self.P(low_lid)[1], self.P("9.15")[1]
@@ -279,10 +272,10 @@ class Deriver:
         v12 = dorsum[np.argmin(np.abs(self.N[dorsum, 1] - y12))]
         self.put("9.12", int(v12), "midline front vertex halfway in height between the nasion (deepest midline "
                                    "point between the brows and the tip) and the nose tip: end of the nose bone")
-        for pid, s, canthus in (("9.7", 1, "3.11"), ("9.6", -1, "3.8")):
+        for pid, _s, canthus in (("9.7", 1, "3.11"), ("9.6", -1, "3.8")):
             self.put(pid, self.front_vertex(0.5 * self.P(canthus)[0], yn),
                      "front-most vertex at the nasion height, halfway from the midline to the inner eye corner")
-        for pid, s, alar in (("9.13", 1, "9.1"), ("9.14", -1, "9.2")):
+        for pid, _s, alar in (("9.13", 1, "9.1"), ("9.14", -1, "9.2")):
             self.put(pid, self.front_vertex(0.5 * self.P(alar)[0], self.N[v12, 1]),
                      "front-most vertex at the height of 9.12, halfway from the midline to the nostril border")
         self._teeth()
@@ -331,7 +324,7 @@ class Deriver:
 
     def group10(self) -> None:
         """Ears."""
-        for side, s, (top, back, lobe, lobe_face, upper_face) in (
+        for side, _s, (top, back, lobe, lobe_face, upper_face) in (
             ("L", 1, ("10.1", "10.3", "10.5", "10.7", "10.9")), ("R", -1, ("10.2", "10.4", "10.6", "10.8", "10.10")),
         ):
             ids = np.arange(ict.EARS[side][0], ict.EARS[side][1] + 1)

@@ -25,7 +25,7 @@ CROP = (240, 180)  # (w, h) pixels around the mouth
 
 def mouth_pixel(bank, camera, size) -> tuple[int, int]:
     """Where the mouth's centre (between FPs 8.1 and 8.2) lands in the picture: (x, y) pixels."""
-    fp = dict(zip(bank.fp_ids, bank.fp_vertex))
+    fp = dict(zip(bank.fp_ids, bank.fp_vertex, strict=True))
     p = bank.neutral[[fp["8.1"], fp["8.2"]]].mean(axis=0)
     cam = np.linalg.inv(camera.pose) @ np.append(p, 1.0)  # camera coordinates: it looks down -z
     f = 1.0 / np.tan(camera.yfov / 2.0)

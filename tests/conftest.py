@@ -1,14 +1,19 @@
-"""Shared test fixtures: where the reference material is, and the golden-image update switch."""
+"""Shared test fixtures: where the reference material is, the golden-image update switch, and ``fapplay`` run
+in this process."""
 
 from __future__ import annotations
 
+import io
+import logging
 import os
 import sys
+from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 
-# the suite (and the CLIs it runs in subprocesses) solves with the compiled kernels, compiling them once if the
+# the suite (and the few CLIs it runs in subprocesses) solves with the compiled kernels, compiling them once if the
 # cache is cold; tests/test_kernels.py covers the numpy path and the dispatch, which give the same numbers
 os.environ.setdefault("FAPSTREAM_KERNELS", "compiled")
 
@@ -61,3 +66,89 @@ def _close_the_shared_browser():
     browser = sys.modules.get("browser")
     if browser is not None:
         browser.close_browser()
+
+
+class CliRun(NamedTuple):
+    """What one ``fapplay`` run gave: ``code, out, err = fapplay(...)``."""
+
+    code: int
+    out: str
+    err: str
+
+
+def run_fapplay(*args, cwd: str | os.PathLike | None = None) -> CliRun:
+    """``fapplay ARGS`` in this process: ``fapstream.cli.main`` with stdout and stderr captured, run in ``cwd``
+    when given. The working folder and the ``fapstream`` logger (which main() points at its stderr) are restored
+    afterwards, so one run leaves nothing behind for the next test."""
+    from fapstream.cli import main
+
+    logger = logging.getLogger("fapstream")
+    handlers, level, propagate = logger.handlers[:], logger.level, logger.propagate
+    here = os.getcwd()
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        if cwd is not None:
+            os.chdir(cwd)
+        with redirect_stdout(out), redirect_stderr(err):
+            code = main([os.fspath(a) if isinstance(a, os.PathLike) else str(a) for a in args])
+    finally:
+        os.chdir(here)
+        logger.handlers[:] = handlers
+        logger.setLevel(level)
+        logger.propagate = propagate
+    return CliRun(code, out.getvalue(), err.getvalue())
+
+
+@pytest.fixture
+def fapplay():
+    """``fapplay(*args, cwd=None) -> CliRun(code, out, err)``: the command line in this process (arguments may
+    be paths). What needs a process of its own (``python -m fapstream``, signals, environment read at import,
+    resource limits on hostile input) runs in a subprocess, and says why where it does."""
+    return run_fapplay
+
+
+@pytest.fixture(autouse=True)
+def _fapstream_logger_restored():
+    """Undo what a direct ``main([...])`` call does to the ``fapstream`` logger (its handler holds the stderr of
+    the test that made it)."""
+    logger = logging.getLogger("fapstream")
+    handlers, level, propagate = logger.handlers[:], logger.level, logger.propagate
+    yield
+    logger.handlers[:] = handlers
+    logger.setLevel(level)
+    logger.propagate = propagate
+
+
+# banks shared by the whole session (building one costs more than most tests): tests must not modify them
+
+
+@pytest.fixture(scope="session")
+def default_bank():
+    """The built-in head's key-expression bank (``load_bank("default")``)."""
+    from fapstream.bank.sources import load_bank
+
+    return load_bank("default")
+
+
+@pytest.fixture(scope="session")
+def toyrig():
+    """The toy face of tests/toyface.py: a small rig with known FP motion."""
+    from toyface import toy_rig
+
+    return toy_rig()
+
+
+@pytest.fixture(scope="session")
+def keybank(toyrig):
+    """The toy face's key-expression bank."""
+    from fapstream.bank.bank import build_bank
+
+    return build_bank(toyrig, "default")
+
+
+@pytest.fixture(scope="session")
+def rigbank(toyrig):
+    """The toy face's rig bank (its action units as entries)."""
+    from fapstream.bank.bank import build_bank
+
+    return build_bank(toyrig, "rig")

@@ -17,7 +17,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fapstream.cli import INTERNAL_ERROR, main
+from fapstream.cli import INTERNAL_ERROR
 from fapstream.pipeline.options import OPTIONS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -54,25 +54,27 @@ class _Result:
         self.seconds = {"total": 0.0}
 
 
-def _run(argv, capsys):
-    code = main(argv)
-    err = capsys.readouterr().err.strip().splitlines()
+def _run(fapplay, argv):
+    """``fapplay ARGV`` (the conftest fixture): only the project's own outcomes; the stderr lines."""
+    code, _, stderr = fapplay(*argv)
+    err = stderr.strip().splitlines()
     assert code != INTERNAL_ERROR, err
     assert code in (0, 1, 2), (code, err)
     if code == 2:
-        assert len(err) == 1 and err[0].startswith("fapplay: error: "), err
+        assert len(err) == 1, err
+        assert err[0].startswith("fapplay: error: "), err
     return code, err
 
 
 @FUZZ
 @given(name=st.sampled_from(sorted(OPTIONS)), value=st.one_of(st.sampled_from(NUMBERS), TEXT))
-def test_option_values(stubbed, capsys, name, value):
+def test_option_values(stubbed, fapplay, name, value):
     opt = OPTIONS[name]
     argv = [SMILE, "-o", "out.mp4", "-q"]
     argv += [opt.cli] if opt.action in ("true", "false") else [f"{opt.cli}={value}"]
     if name == "video":
         argv += ["--export-meshes", "m.npz"]
-    _run(argv, capsys)
+    _run(fapplay, argv)
 
 
 VALUES = st.recursive(st.one_of(st.none(), st.booleans(), st.integers(-10**30, 10**30),
@@ -92,15 +94,15 @@ def _mutate(data: bytes, edits) -> bytes:
 
 @FUZZ
 @given(doc=st.dictionaries(KEYS, VALUES, max_size=6))
-def test_yaml_configs(stubbed, capsys, doc):
+def test_yaml_configs(stubbed, fapplay, doc):
     path = stubbed / "c.yaml"
     path.write_text(yaml.safe_dump(doc, allow_unicode=True), encoding="utf-8")
-    _run([SMILE, "-o", "out.mp4", "--config", str(path), "-q"], capsys)
+    _run(fapplay, [SMILE, "-o", "out.mp4", "--config", str(path), "-q"])
 
 
 @FUZZ
 @given(edits=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), min_size=1, max_size=8))
-def test_mutated_config_and_batch_files(stubbed, capsys, edits):
+def test_mutated_config_and_batch_files(stubbed, fapplay, edits):
     for src, argv in (("configs/default.yaml", [SMILE, "-o", "out.mp4", "--config"]),
                       ("configs/batch_samples.yaml", ["batch"])):
         path = stubbed / Path(src).name
@@ -109,7 +111,7 @@ def test_mutated_config_and_batch_files(stubbed, capsys, edits):
         if "batch" in src:
             text = path.read_bytes().replace(b"../samples/", str(ROOT / "samples").encode() + b"/")
             path.write_bytes(text)
-        _run(argv + [str(path), "-q"] if argv[0] != "batch" else ["batch", str(path), "-q"], capsys)
+        _run(fapplay, argv + [str(path), "-q"] if argv[0] != "batch" else ["batch", str(path), "-q"])
 
 
 @FUZZ
@@ -117,12 +119,12 @@ def test_mutated_config_and_batch_files(stubbed, capsys, edits):
                                                                  "export_meshes", "bank", "size", "fps"]), KEYS),
                                      VALUES, max_size=5), max_size=4),
        defaults=st.dictionaries(KEYS, VALUES, max_size=3))
-def test_generated_batch_files(stubbed, capsys, jobs, defaults):
+def test_generated_batch_files(stubbed, fapplay, jobs, defaults):
     for j in jobs:
         j.setdefault("input", SMILE)
     path = stubbed / "b.yaml"
     path.write_text(yaml.safe_dump({"defaults": defaults, "jobs": jobs}, allow_unicode=True), encoding="utf-8")
-    _run(["batch", str(path), "-q"], capsys)
+    _run(fapplay, ["batch", str(path), "-q"])
 
 
 @pytest.fixture(scope="module")
@@ -142,14 +144,14 @@ ARRAYS = st.builds(
 @given(extra=st.dictionaries(st.sampled_from(["positions", "fps", "faces", "x"]), ARRAYS, max_size=3),
        fps=st.one_of(st.none(), st.floats(allow_nan=True, allow_infinity=True)),
        edits=st.lists(st.tuples(st.integers(0, 10**6), st.integers(0, 255)), max_size=4))
-def test_encoder_archives(stubbed, capsys, bank_V, extra, fps, edits):
+def test_encoder_archives(stubbed, fapplay, bank_V, extra, fps, edits):
     path = stubbed / "m.npz"
     arrays = {"positions": np.zeros((1, bank_V, 3), np.float32), **extra}
     if fps is not None:
         arrays["fps"] = np.array(fps)
     np.savez(path, **arrays)
     path.write_bytes(_mutate(path.read_bytes(), edits))
-    _run(["encode", str(path), "-o", "a.fap", "-q"], capsys)
+    _run(fapplay, ["encode", str(path), "-o", "a.fap", "-q"])
 
 
 @pytest.fixture(scope="module")
@@ -166,7 +168,7 @@ def small_bank(tmp_path_factory):
 @given(edits=st.lists(st.tuples(st.integers(0, 10**7), st.integers(0, 255)), min_size=1, max_size=12),
        drop=st.sets(st.sampled_from(["json", "faces", "neutral", "disp", "fp_vertex", "fapu", "regions"]),
                     max_size=2))
-def test_bank_files(stubbed, capsys, small_bank, edits, drop):
+def test_bank_files(stubbed, fapplay, small_bank, edits, drop):
     path = stubbed / "bank.npz"
     path.write_bytes(small_bank.read_bytes())
     if drop:
@@ -176,5 +178,5 @@ def test_bank_files(stubbed, capsys, small_bank, edits, drop):
             for n, data in members.items():
                 z.writestr(n, data)
     path.write_bytes(_mutate(path.read_bytes(), edits))
-    _run(["bank", "info", str(path), "--json"], capsys)
-    _run(["check", SMILE, "--golden", "missing", "--bank", str(path), "-q"], capsys)
+    _run(fapplay, ["bank", "info", str(path), "--json"])
+    _run(fapplay, ["check", SMILE, "--golden", "missing", "--bank", str(path), "-q"])

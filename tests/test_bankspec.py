@@ -45,14 +45,17 @@ def test_parse_and_str_round_trip(text):
     spec = BankSpec.parse(text)
     assert (spec.kind, spec.path, spec.rig, spec.recipes) == (kind, path, rig, recipes)
     assert str(spec) == canonical
-    assert BankSpec.parse(str(spec)) == spec and BankSpec.parse(canonical) == spec
+    assert BankSpec.parse(str(spec)) == spec
+    assert BankSpec.parse(canonical) == spec
     assert BankSpec.parse(spec) is spec
     assert hash(BankSpec.parse(text)) == hash(spec)  # frozen: usable as a cache key
 
 
 def test_a_rig_path_with_at_signs_round_trips_when_default_recipes_are_written_out():
     spec = BankSpec("rig", rig="dir:/faces@2024/me")
-    assert spec.recipes == "rig" and str(spec) == "dir:/faces@2024/me@rig" and BankSpec.parse(str(spec)) == spec
+    assert spec.recipes == "rig"
+    assert str(spec) == "dir:/faces@2024/me@rig"
+    assert BankSpec.parse(str(spec)) == spec
 
 
 def test_parse_takes_paths():
@@ -81,8 +84,10 @@ def test_bad_specs_give_one_config_error_line(bad):
     with pytest.raises(ConfigError) as e:
         BankSpec.parse(bad)
     msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"bank {bad!r}: expected a .npz bank file, default")
-    assert "ict:PATH" in msg and "dir:PATH" in msg
+    assert "\n" not in msg
+    assert msg.startswith(f"bank {bad!r}: expected a .npz bank file, default")
+    assert "ict:PATH" in msg
+    assert "dir:PATH" in msg
 
 
 def test_resolved_against_a_base_folder(tmp_path):
@@ -92,7 +97,8 @@ def test_resolved_against_a_base_folder(tmp_path):
     assert r("../banks/x.npz") == os.path.join(str(tmp_path), "banks", "x.npz")
     assert r("/abs/x.npz") == "/abs/x.npz"
     assert r("~/x.npz") == os.path.join(HOME, "x.npz")
-    assert r("default") == "default" and r("default@rig") == "default@rig"
+    assert r("default") == "default"
+    assert r("default@rig") == "default@rig"
     assert r("default@mine.yaml") == f"default@{os.path.join(base, 'mine.yaml')}"
     assert r("ict:ict") == f"ict:{os.path.join(base, 'ict')}"
     assert r("ict:~/ict@rig") == f"ict:{os.path.join(HOME, 'ict')}@rig"
@@ -102,7 +108,8 @@ def test_resolved_against_a_base_folder(tmp_path):
     assert r("dir:/abs/face@/abs/r.yaml") == "dir:/abs/face@/abs/r.yaml"
     spec = BankSpec.parse("dir:face@r.yaml").resolved(base)
     assert spec.resolved("/elsewhere") == spec  # already absolute: idempotent
-    assert spec.rig == f"dir:{os.path.join(base, 'face')}" and spec.recipes == os.path.join(base, "r.yaml")
+    assert spec.rig == f"dir:{os.path.join(base, 'face')}"
+    assert spec.recipes == os.path.join(base, "r.yaml")
 
 
 def test_resolved_makes_a_relative_base_absolute(tmp_path, monkeypatch):
@@ -126,7 +133,8 @@ def test_load_of_default_equals_load_bank_default():
     a = BankSpec.parse("default").load()
     b = load_bank("default")
     assert a is b  # one build, shared by the in-memory cache
-    assert a.labels == b.labels and np.array_equal(a.disp, b.disp)
+    assert a.labels == b.labels
+    assert np.array_equal(a.disp, b.disp)
 
 
 def test_load_bank_takes_a_spec_a_string_or_a_path(tmp_path, monkeypatch):
@@ -134,7 +142,8 @@ def test_load_bank_takes_a_spec_a_string_or_a_path(tmp_path, monkeypatch):
     sources._built_bank.cache_clear()
     try:
         bank = load_bank(BankSpec.parse(f"dir:{TINY}"))
-        assert load_bank(f"dir:{TINY}") is bank and load_bank(f"dir:{TINY}@rig") is bank
+        assert load_bank(f"dir:{TINY}") is bank
+        assert load_bank(f"dir:{TINY}@rig") is bank
         f = tmp_path / "tiny.npz"
         bank.save(f)
         for spec in (f, str(f), BankSpec.parse(str(f))):
@@ -158,7 +167,8 @@ def test_load_rig_uses_rig_sources(monkeypatch):
     assert set(RIG_SOURCES) == {"default", "ict", "dir"}
     seen = []
     monkeypatch.setitem(RIG_SOURCES, "ict", lambda path: seen.append(path) or "a rig")
-    assert load_rig("ict:/some/where") == "a rig" and seen == ["/some/where"]
+    assert load_rig("ict:/some/where") == "a rig"
+    assert seen == ["/some/where"]
     assert load_rig(f"dir:{TINY}").name == "tinyrig"
     for bad in ("ict:", "dir:", "nosuch", "default:x", ""):
         with pytest.raises(ConfigError, match=rf"^rig {bad!r}: expected default, ict:PATH or dir:PATH$"):

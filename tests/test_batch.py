@@ -11,16 +11,25 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from batchrun import run_here
 
-from fapstream.pipeline.batch import (JobResult, JobSpec, default_summary_path, prepare, resume_reason, run_batch, run_local,
-                             show_paths)
+import fapstream.pipeline.batch as batch_module
 from fapstream.cli import main
-from fapstream.pipeline.config import load_batch, load_config
 from fapstream.errors import ConfigError
+from fapstream.pipeline.batch import (
+    JobResult,
+    JobSpec,
+    default_summary_path,
+    prepare_batch,
+    resume_reason,
+    run_batch,
+    run_local,
+    show_paths,
+)
+from fapstream.pipeline.config import load_batch, load_config
 from fapstream.pipeline.play import PlayOptions
 from fapstream.pipeline.provenance import versions
-from fapstream.render import read_video_frames
-from fapstream.testing import load_png
+from fapstream.testing import load_png, read_video_frames
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
@@ -69,7 +78,9 @@ def test_an_invalid_file_stops_before_anything_renders(tmp_path, capsys, job, me
     """)
     code, out, err = run(capsys, "batch", batch)
     assert code == 2
-    assert message in err and err.startswith("fapplay: error: ") and len(err.strip().splitlines()) == 1, err
+    assert message in err, err
+    assert err.startswith("fapplay: error: "), err
+    assert len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "out").exists()  # nothing ran, not even the valid job
 
 
@@ -116,7 +127,7 @@ def test_broken_jobs_are_reported_and_the_others_still_run(tmp_path, capsys):
     expected = [f"job 1 'corrupt_fap': {DATA}/corrupt.fap:11: expected a finite number, found 'oops'",
                 f"job 2 'bad_bank' ({SAMPLES}/smile.fap): {DATA}/not_a_bank.npz: not a readable bank file",
                 f"job 3 'bad_audio' ({SAMPLES}/smile.fap): audio {DATA}/not_audio.wav: ffmpeg cannot read"]
-    for line, text in zip(failed, expected):
+    for line, text in zip(failed, expected, strict=True):
         assert show_paths(text) in line  # paths inside the working folder are shown relative to it
     assert "2 of 5 jobs ok (0 skipped), 3 failed" in err
 
@@ -127,16 +138,23 @@ def test_broken_jobs_are_reported_and_the_others_still_run(tmp_path, capsys):
                                                      ["4", "good_frames", "ok"]]
 
     data = json.loads(summary.read_text())
-    assert data["ok"] is False and data["counts"] == {"ok": 2, "skipped": 0, "failed": 3}
-    assert data["executor"] == "local" and data["batch"] == str(batch)
+    assert data["ok"] is False
+    assert data["counts"] == {"ok": 2, "skipped": 0, "failed": 3}
+    assert data["executor"] == "local"
+    assert data["batch"] == str(batch)
     jobs = data["jobs"]
     assert [j["status"] for j in jobs] == ["ok", "failed", "failed", "failed", "ok"]
-    assert jobs[0]["frames"] == 6 and jobs[0]["output"] == str(out_dir / "good.mp4") and jobs[0]["error"] is None
-    assert jobs[0]["manifest"] == str(out_dir / "good.mp4.json") and jobs[4]["frames"] == 3
-    assert "corrupt.fap:11" in jobs[1]["error"] and jobs[1]["frames"] is None
+    assert jobs[0]["frames"] == 6
+    assert jobs[0]["output"] == str(out_dir / "good.mp4")
+    assert jobs[0]["error"] is None
+    assert jobs[0]["manifest"] == str(out_dir / "good.mp4.json")
+    assert jobs[4]["frames"] == 3
+    assert "corrupt.fap:11" in jobs[1]["error"]
+    assert jobs[1]["frames"] is None
     manifest = json.loads((out_dir / "good.mp4.json").read_text())
     assert manifest["options"]["workers"] == 1  # the --workers override reached the job
-    assert manifest["batch"]["job"] == "good_mp4" and str(SAMPLES / "smile.fap") in manifest["batch"]["inputs"]
+    assert manifest["batch"]["job"] == "good_mp4"
+    assert str(SAMPLES / "smile.fap") in manifest["batch"]["inputs"]
 
 
 def test_a_crashing_worker_process_fails_only_its_job():
@@ -145,7 +163,8 @@ def test_a_crashing_worker_process_fails_only_its_job():
     run_local(specs, 2, results.append, func=fake_job)
     by_name = {r.name: r for r in results}
     assert sorted(by_name) == ["a", "b", "crash", "d"]
-    assert by_name["crash"].status == "failed" and "worker process died" in by_name["crash"].error
+    assert by_name["crash"].status == "failed"
+    assert "worker process died" in by_name["crash"].error
     assert all(by_name[n].status == "ok" for n in ("a", "b", "d"))
 
 
@@ -174,7 +193,7 @@ def fake_job(spec):
 
 
 def test_resume_skips_current_jobs_and_reruns_changed_ones(tmp_path):
-    # the inline executor (this process) keeps the test quick; the pool is tested above and below
+    # jobs in this process keep the test quick; the pool is tested above and below
     fap = tmp_path / "smile.fap"
     shutil.copy(SAMPLES / "smile.fap", fap)
     text = f"""
@@ -193,7 +212,7 @@ def test_resume_skips_current_jobs_and_reruns_changed_ones(tmp_path):
     batch = write(tmp_path / "jobs.yaml", text.replace("SEED", "1"))
 
     def statuses(**kw):
-        report = run_batch(str(batch), executor="inline", **kw)
+        report = run_here(str(batch), **kw)
         return [r.status for r in report.results]
 
     assert statuses() == ["ok", "ok"]
@@ -242,22 +261,27 @@ def test_golden_checks_in_a_batch(tmp_path):
             CAMERA
     """
     batch = write(tmp_path / "jobs.yaml", text.replace("CAMERA", ""))
-    with pytest.raises(ConfigError, match=r"jobs\[0\] \(front\).golden: no such folder .*--update-goldens"):
-        run_batch(str(batch), executor="inline")
-    report = run_batch(str(batch), executor="inline", update_goldens=True)
-    assert report.ok and report.results[0].golden_status() == "updated"
+    with pytest.raises(ConfigError, match=r"jobs\[0\] \(front\).golden: no such folder .*the update_goldens option"):
+        run_here(str(batch))
+    report = run_here(str(batch), update_goldens=True)
+    assert report.ok
+    assert report.results[0].golden_status() == "updated"
     assert sorted(os.listdir(tmp_path / "goldens" / "front")) == ["frame_0000.png", "frame_0011.png", "golden.json"]
 
     # the check runs even when --resume skips the render
-    report = run_batch(str(batch), executor="inline", resume=True)
-    assert report.ok and report.table().splitlines()[1].split()[2:4] == ["skipped", "pass"]
+    report = run_here(str(batch), resume=True)
+    assert report.ok
+    assert report.table().splitlines()[1].split()[2:4] == ["skipped", "pass"]
 
     batch.write_text(textwrap.dedent(text).lstrip().replace("CAMERA", "camera: {yaw: 25}"))
-    report = run_batch(str(batch), executor="inline")
+    report = run_here(str(batch))
     r = report.results[0]
-    assert not report.ok and report.table().splitlines()[1].split()[2:4] == ["FAILED", "FAIL"]
-    assert r.message().startswith("job 0 'front'") and "golden check failed: 2 of 2 frame(s) differ" in r.message()
-    assert r.golden["status"] == "fail" and r.golden["failed_frames"] == [0, 11]
+    assert not report.ok
+    assert report.table().splitlines()[1].split()[2:4] == ["FAILED", "FAIL"]
+    assert r.message().startswith("job 0 'front'")
+    assert "golden check failed: 2 of 2 frame(s) differ" in r.message()
+    assert r.golden["status"] == "fail"
+    assert r.golden["failed_frames"] == [0, 11]
     assert any("camera" in n for n in r.golden["notes"])
     assert (tmp_path / "goldens" / "front" / "_failures" / "frame_0011-diff.png").is_file()
     assert (tmp_path / "out" / "front.mp4").is_file()  # the render itself succeeded and is kept to look at
@@ -294,7 +318,8 @@ def test_dask_local_cluster_and_local_executor_give_identical_frames(tmp_path):
     for executor, report in reports.items():
         assert [r.status for r in report.results] == ["ok", "ok", "failed"], executor
         assert "corrupt.fap:11" in report.results[2].error
-    assert reports["dask"].executor == "dask" and reports["dask"].scheduler.startswith(("tcp://", "inproc://"))
+    assert reports["dask"].executor == "dask"
+    assert reports["dask"].scheduler.startswith(("tcp://", "inproc://"))
     # the dask jobs really ran in other processes than the local ones
     assert {r.worker for r in reports["dask"].results}.isdisjoint(r.worker for r in reports["local"].results)
     local, dask = tmp_path / "local", tmp_path / "dask"
@@ -307,7 +332,78 @@ def test_dask_local_cluster_and_local_executor_give_identical_frames(tmp_path):
     assert not (dask / "broken.mp4").exists()
 
 
+ORPHAN = """
+import os, sys, time
+from fapstream.util.signals import exit_on_sigterm, watch_parent
+
+exit_on_sigterm(once=False)
+watch_parent(os.getppid(), "test-parent", grace_s=0.5)
+print("ready", flush=True)
+try:
+    time.sleep(60)
+except SystemExit:
+    open(sys.argv[1], "w").write("unwound")
+    time.sleep(60)  # as a pool process waits for its next job: the watcher ends it anyway
+"""
+
+
+def test_a_pool_process_whose_batch_was_killed_unwinds_its_job_and_exits(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    def running(pid):  # a zombie (exited, not reaped where no init reaps) counts as gone
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().split(")")[-1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    mark = tmp_path / "unwound"
+    parent = subprocess.Popen([sys.executable, "-c", "import subprocess, sys, time\n"
+                               "p = subprocess.Popen([sys.executable, '-c', sys.argv[1], sys.argv[2]])\n"
+                               "print(p.pid, flush=True)\ntime.sleep(60)", ORPHAN, str(mark)],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
+        assert parent.stdout.readline().strip() == "ready"
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=10)
+        deadline = time.monotonic() + 15
+        while running(child) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not running(child)
+        assert mark.read_text() == "unwound"
+    finally:
+        parent.kill()
+        parent.wait()
+
+
 # --------------------------------------------------------------------------------------- small parts
+
+
+def test_batch_arguments_name_the_options(tmp_path, monkeypatch):
+    import sys
+
+    from fapstream.errors import MissingDependency
+
+    batch = write(tmp_path / "jobs.yaml", f"""
+        jobs:
+          - {{input: {SAMPLES}/smile.fap, output: out/a.mp4}}
+    """)
+    assert batch_module.EXECUTORS == ("local", "dask")
+    with pytest.raises(ConfigError, match=r"^executor: expected one of local, dask, got 'inline'$"):
+        run_batch(str(batch), executor="inline")
+    with pytest.raises(ConfigError, match=r"^jobs: expected a whole number >= 1, got 0$"):
+        run_batch(str(batch), jobs=0)
+    with pytest.raises(ConfigError, match=r"^scheduler tcp://h:1: a scheduler address needs executor: dask, got "
+                                          r"executor: local$"):
+        run_batch(str(batch), scheduler="tcp://h:1")
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if dask were not installed
+    with pytest.raises(MissingDependency, match=r"^executor: dask needs dask\.distributed, which is not installed: "
+                                                r"pip install 'fapstream\[dask\]'$"):
+        run_batch(str(batch), executor="dask")
+    assert not (tmp_path / "out").exists()
 
 
 def test_summary_path_and_overrides(tmp_path):
@@ -318,8 +414,9 @@ def test_summary_path_and_overrides(tmp_path):
     """)
     b = load_batch(str(batch))
     assert default_summary_path(b) == str(tmp_path / "out" / "jobs.summary.json")
-    p = prepare(b, {"gl": "osmesa", "workers": None})
-    assert [j.options.gl for j in p.jobs] == ["osmesa", "osmesa"] and [j.options.workers for j in p.jobs] == [None] * 2
+    p = prepare_batch(b, {"gl": "osmesa", "workers": None})
+    assert [j.options.gl for j in p.jobs] == ["osmesa", "osmesa"]
+    assert [j.options.workers for j in p.jobs] == [None] * 2
     assert [j.options.gl for j in b.jobs] == ["auto", "auto"]
 
 
@@ -333,7 +430,8 @@ def test_the_example_configs_are_valid():
     assert sorted(Path(j.input).name for j in samples.jobs) == sorted(p.name for p in SAMPLES.glob("*.fap"))
     styles = load_batch(str(ROOT / "configs" / "batch_styles.yaml"))
     kinds = {os.path.splitext(j.output or "")[1] for j in styles.jobs}
-    assert {".mp4", ".gif", ".png", ""} <= kinds and any(j.options.export_meshes for j in styles.jobs)
+    assert {".mp4", ".gif", ".png", ""} <= kinds
+    assert any(j.options.export_meshes for j in styles.jobs)
 
 
 def test_the_default_config_is_the_defaults(tmp_path, capsys):
@@ -348,4 +446,5 @@ def test_the_default_config_is_the_defaults(tmp_path, capsys):
     # and it works as documented: fapplay FILE -o OUT --config configs/default.yaml
     code, _, err = run(capsys, SAMPLES / "smile.fap", "-o", tmp_path / "x.gif", "--config",
                        ROOT / "configs" / "default.yaml", "--size", "160x128", "--frames", "0:3")
-    assert code == 0 and (tmp_path / "x.gif").is_file(), err
+    assert code == 0, err
+    assert (tmp_path / "x.gif").is_file(), err

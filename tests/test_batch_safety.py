@@ -13,13 +13,13 @@ import textwrap
 from dataclasses import replace
 from pathlib import Path
 
-import pytest
-
 import limits
+import pytest
+from batchrun import run_here
 
 from fapstream.cli import main
 from fapstream.errors import ConfigError
-from fapstream.pipeline.batch import output_problem, resume_reason, run_batch
+from fapstream.pipeline.batch import output_problem, resume_reason
 from fapstream.pipeline.config import MAX_JOBS, check_paths, load_batch
 from fapstream.pipeline.provenance import versions
 
@@ -51,7 +51,9 @@ def refused(batch: Path, capsys) -> str:
     before = sorted(p.name for p in batch.parent.rglob("*"))
     code = main(["batch", str(batch)])
     err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1 and err.startswith("fapplay: error: "), err
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith("fapplay: error: "), err
     assert sorted(p.name for p in batch.parent.rglob("*")) == before
     with pytest.raises(ConfigError) as e:
         load_batch(str(batch))
@@ -110,7 +112,8 @@ def test_an_output_over_another_jobs_input_audio_or_bank(folder, capsys, key, va
             {"" if key == "output" else "output: out/b.mp4"}
     """)
     msg = refused(batch, capsys)
-    assert msg.startswith(f"{batch}:6: jobs[1] (B).{key}: would overwrite ") and f"the {role} of jobs[0] (A)" in msg
+    assert msg.startswith(f"{batch}:6: jobs[1] (B).{key}: would overwrite ")
+    assert f"the {role} of jobs[0] (A)" in msg
     assert f"at line {line}" in msg
 
 
@@ -147,8 +150,10 @@ def test_a_frame_pattern_and_a_file_it_would_write(folder, capsys, first, second
           - {{name: B, input: smile.fap, output: {second}}}
     """)
     msg = refused(batch, capsys)
-    assert "would overwrite" in msg and "expected every output to be written by one job" in msg
-    assert "jobs[0] (A)" in msg and "jobs[1] (B)" in msg
+    assert "would overwrite" in msg
+    assert "expected every output to be written by one job" in msg
+    assert "jobs[0] (A)" in msg
+    assert "jobs[1] (B)" in msg
 
 
 def test_a_frame_pattern_over_another_jobs_input(folder, capsys):
@@ -212,7 +217,7 @@ def test_run_batch_checks_again_after_overrides(folder):
     """)))
     with pytest.raises(ConfigError, match=r"jobs\[1\] \(B\)\.export_meshes: would overwrite .*/out/m\.npz, the "
                                           r"exported meshes of jobs\[0\] \(A\)"):
-        run_batch(batch, executor="inline", overrides={"export_meshes": str(folder / "out" / "m.npz")})
+        run_here(batch, overrides={"export_meshes": str(folder / "out" / "m.npz")})
     assert not (folder / "out").exists()
     a, b = batch.jobs
     with pytest.raises(ConfigError, match=r"jobs\[1\] \(B\)\.output: would overwrite"):
@@ -233,7 +238,8 @@ def load_limited(path: Path) -> subprocess.CompletedProcess:
         except ConfigError as e:
             print(e)
     """)
-    proc = subprocess.run([sys.executable, "-c", code, str(path)], preexec_fn=limits.limiter(CPU_SECONDS), capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, "-c", code, str(path)], preexec_fn=limits.limiter(CPU_SECONDS),
+                          capture_output=True, text=True)
     assert proc.returncode == 0, f"exit {proc.returncode} (a negative one is the limits' signal): {proc.stderr[-2000:]}"
     return proc
 
@@ -295,7 +301,7 @@ def rendered(tmp_path_factory):
           - {{name: npz, input: {SAMPLES}/smile.fap, video: false, export_meshes: out/m.npz}}
           - {{name: obj, input: {SAMPLES}/smile.fap, video: false, export_meshes: out/o/o_%04d.obj}}
     """)
-    report = run_batch(str(batch), executor="inline")
+    report = run_here(str(batch))
     assert [r.status for r in report.results] == ["ok"] * 6, [r.error for r in report.results]
     return batch
 
@@ -315,7 +321,9 @@ def test_a_damaged_output_is_not_current(rendered, name, damage):
     try:
         _truncate(path, 0 if damage == "empty" else 0.6)
         reason = resume_reason(job, now)
-        assert reason is not None and reason.startswith("output ") and FILES[name].split("/")[-1] in reason, reason
+        assert reason is not None, reason
+        assert reason.startswith("output "), reason
+        assert FILES[name].split("/")[-1] in reason, reason
         assert ("is empty" in reason) == (damage == "empty"), reason
     finally:
         path.write_bytes(saved)
@@ -333,13 +341,13 @@ def test_fewer_frames_than_the_manifest_records_is_not_current(rendered):
 
 def test_resume_renders_a_zero_byte_output_again(rendered):
     out = rendered.parent / "out"
-    report = run_batch(str(rendered), executor="inline", resume=True)
+    report = run_here(str(rendered), resume=True)
     assert [r.status for r in report.results] == ["skipped"] * 6
     (out / "v.mp4").write_bytes(b"")
     _truncate(out / "s" / "f_0001.png", 0.5)
-    report = run_batch(str(rendered), executor="inline", resume=True)
+    report = run_here(str(rendered), resume=True)
     assert [r.status for r in report.results] == ["ok", "skipped", "skipped", "ok", "skipped", "skipped"]
-    from fapstream.render.video import probe_media
+    from fapstream.testing import probe_media
 
     assert probe_media(out / "v.mp4").frames == 4
     job = next(j for j in load_batch(str(rendered)).jobs if j.name == "frames")

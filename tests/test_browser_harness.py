@@ -11,8 +11,7 @@ import time
 import numpy as np
 import pygltflib
 import pytest
-
-from browser import StaticServer, WEB, browser_missing, iou, render_glb, silhouette
+from browser import WEB, StaticServer, browser_missing, iou, render_glb, silhouette
 
 SIZE = (320, 240)  # w, h: not square, so a swapped aspect shows
 YFOV = 0.6
@@ -70,7 +69,7 @@ def expected_mask(offset=(0.0, 0.0, 0.0)) -> np.ndarray:
     w, h = SIZE
     px, py = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     sides = []
-    for (x0, y0), (x1, y1) in zip(poly, np.roll(poly, -1, axis=0)):
+    for (x0, y0), (x1, y1) in zip(poly, np.roll(poly, -1, axis=0), strict=True):
         sides.append((x1 - x0) * (py - y0) - (y1 - y0) * (px - x0))
     sides = np.stack(sides)
     return (sides > 0).all(axis=0) | (sides < 0).all(axis=0)
@@ -165,7 +164,8 @@ def render(path, t, **kw):
 def test_first_frame_is_the_square_where_the_camera_looks(first_frame):
     img, _ = first_frame
     w, h = SIZE
-    assert img.shape == (h, w, 3) and img.dtype == np.uint8
+    assert img.shape == (h, w, 3)
+    assert img.dtype == np.uint8
     # the background comes out as the sRGB colour asked for (three.js colour management round-trips it)
     bg = np.floor(np.array(BACKGROUND) * 255 + 0.5)
     assert np.abs(img[0, 0].astype(int) - bg).max() <= 1, img[0, 0]
@@ -194,17 +194,22 @@ def test_morph_target_moves_the_square_sideways(needs_browser, square, first_fra
 def test_info_counts_what_the_loader_kept(first_frame):
     _, info = first_frame
     assert info["meshes"] == 1
-    assert info["morphTargets"] == 1 and info["morphTargetNames"] == ["slide"]
+    assert info["morphTargets"] == 1
+    assert info["morphTargetNames"] == ["slide"]
     assert info["skinnedMeshes"] == 0
-    assert info["clips"] == 1 and info["tracks"] == 1
+    assert info["clips"] == 1
+    assert info["tracks"] == 1
     assert info["duration"] == pytest.approx(1.0)
 
 
 def test_skinned_square_follows_its_joint_and_its_morph(needs_browser, tmp_path):
     path = square_glb(tmp_path / "skinned.glb", skinned=True)
     img, info = render(path, 1.0, info=True)
-    assert info["skinnedMeshes"] == 1 and info["bones"] == 1
-    assert info["morphTargets"] == 1 and info["clips"] == 1 and info["tracks"] == 2
+    assert info["skinnedMeshes"] == 1
+    assert info["bones"] == 1
+    assert info["morphTargets"] == 1
+    assert info["clips"] == 1
+    assert info["tracks"] == 2
     assert iou(silhouette(img, BACKGROUND), expected_mask(SLIDE + LIFT)) >= 0.95
 
 

@@ -11,14 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from toyface import toy_rig
 
 from fapstream.bank import sources
 from fapstream.head import build as head
 from fapstream.importers import ict
 from fapstream.util import cache
 from fapstream.util.cache import cache_file, cached
-
-from toyface import toy_rig
 
 TINY = Path(__file__).resolve().parent / "data" / "tinyrig"
 
@@ -67,10 +66,12 @@ def _names(d: Path) -> list[str]:
 
 def test_built_once_then_loaded(folder):
     t = Text()
-    assert t.run() == "built" and t.builds == 1
+    assert t.run() == "built"
+    assert t.builds == 1
     assert _names(folder) == ["toy-k1.txt"] == [cache_file("toy", "k1", ".txt").name]
     t.value = "other"
-    assert t.run() == "built" and t.builds == 1  # from the file, not rebuilt
+    assert t.run() == "built"
+    assert t.builds == 1  # from the file, not rebuilt
 
 
 @pytest.mark.parametrize("content", [b"garbage", b"", b"\x00\xff" * 10], ids=["text", "empty", "binary"])
@@ -79,9 +80,12 @@ def test_damaged_file_is_rebuilt_and_rewritten(folder, caplog, content):
     t = Text()
     with caplog.at_level(logging.INFO, logger="fapstream.util.cache"):
         assert t.run() == "built"
-    assert t.builds == 1 and (folder / "toy-k1.txt").read_text() == "ok:built"
+    assert t.builds == 1
+    assert (folder / "toy-k1.txt").read_text() == "ok:built"
     rec = [r for r in caplog.records if "rebuilding toy cache" in r.getMessage()]
-    assert rec and rec[0].levelno == logging.INFO and "toy-k1.txt" in rec[0].getMessage()
+    assert rec
+    assert rec[0].levelno == logging.INFO
+    assert "toy-k1.txt" in rec[0].getMessage()
 
 
 def test_read_only_folder_builds_in_memory(folder, monkeypatch, caplog):
@@ -94,8 +98,10 @@ def test_read_only_folder_builds_in_memory(folder, monkeypatch, caplog):
     try:
         t = Text()
         with caplog.at_level(logging.INFO, logger="fapstream.util.cache"):
-            assert t.run() == "built" and t.run() == "built"
-        assert t.builds == 2 and _names(folder) == []
+            assert t.run() == "built"
+            assert t.run() == "built"
+        assert t.builds == 2
+        assert _names(folder) == []
         assert any("could not write toy cache" in r.getMessage() and r.levelno == logging.INFO for r in caplog.records)
     finally:
         folder.chmod(0o755)
@@ -108,7 +114,8 @@ def test_missing_folder_builds_in_memory(tmp_path, monkeypatch, caplog):
     t = Text()
     with caplog.at_level(logging.INFO, logger="fapstream.util.cache"):
         assert t.run() == "built"
-    assert t.builds == 1 and blocker.read_text() == "x"
+    assert t.builds == 1
+    assert blocker.read_text() == "x"
     assert any("no usable cache folder for toy" in r.getMessage() and r.levelno == logging.INFO
                for r in caplog.records)
 
@@ -150,7 +157,9 @@ def test_write_is_atomic_and_leaves_no_temporary(folder):
     def save(value, path):
         # a process killed here leaves only the hidden temporary, never a half file at the final name
         assert not final.exists()
-        assert Path(path).parent == folder and Path(path).name.startswith(".") and path.endswith(".npz")
+        assert Path(path).parent == folder
+        assert Path(path).name.startswith(".")
+        assert path.endswith(".npz")
         with open(path, "wb") as fh:
             np.savez(fh, x=value)
         seen.append(path)
@@ -160,7 +169,8 @@ def test_write_is_atomic_and_leaves_no_temporary(folder):
             return z["x"].copy()
 
     assert cached("toy", "k1", lambda: np.arange(3), save, load).tolist() == [0, 1, 2]
-    assert _names(folder) == ["toy-k1.npz"] and not os.path.exists(seen[0])
+    assert _names(folder) == ["toy-k1.npz"]
+    assert not os.path.exists(seen[0])
     assert cached("toy", "k1", lambda: None, save, load).tolist() == [0, 1, 2]  # loaded, not built
 
 
@@ -213,9 +223,11 @@ def test_head_cache_uses_the_helper(folder, monkeypatch):
     monkeypatch.setattr(head, "build_head_rig", lambda: toy)
     (folder / "head-0123456789abcdef.npz").write_bytes(b"an older generator's cache")
     rig = head.default_rig()
-    assert kinds == ["head"] and _names(folder) == [f"head-{key}.npz"] == [head.cache_path().name]
+    assert kinds == ["head"]
+    assert _names(folder) == [f"head-{key}.npz"] == [head.cache_path().name]
     assert rig.neutral.flags.writeable is False  # the in-memory copy is still the frozen shared one
-    assert head.default_rig() is rig and kinds == ["head"]  # memory first
+    assert head.default_rig() is rig
+    assert kinds == ["head"]  # memory first
     monkeypatch.setattr(head, "_memory", {})
 
     def no_build():
@@ -223,7 +235,8 @@ def test_head_cache_uses_the_helper(folder, monkeypatch):
 
     monkeypatch.setattr(head, "build_head_rig", no_build)
     again = head.default_rig()
-    assert np.array_equal(again.neutral, toy.neutral) and again.fp == toy.fp
+    assert np.array_equal(again.neutral, toy.neutral)
+    assert again.fp == toy.fp
 
 
 def test_head_without_disk_skips_the_cache(folder, monkeypatch):
@@ -231,7 +244,8 @@ def test_head_without_disk_skips_the_cache(folder, monkeypatch):
     monkeypatch.setattr(head, "_memory", {})
     monkeypatch.setattr(head, "build_head_rig", toy_rig)
     head.default_rig(use_disk=False)
-    assert kinds == [] and _names(folder) == []
+    assert kinds == []
+    assert _names(folder) == []
 
 
 def test_ict_cache_uses_the_helper(ict_dir, folder, tmp_path, monkeypatch):
@@ -241,19 +255,24 @@ def test_ict_cache_uses_the_helper(ict_dir, folder, tmp_path, monkeypatch):
     shutil.copy(ict_dir / ict.NEUTRAL_NAME, src_dir / "browDown_L.obj")  # a shape that does not move: enough here
     kinds = _spy(monkeypatch, ict)
     first = ict.load_ict_meshes(src_dir)
-    src = ict._find_sources(src_dir)
-    name = cache_file(ict._cache_kind(src), ict._cache_key(src)).name
-    assert name.startswith("ict-meshes-") and _names(folder) == [name] and kinds == [ict._cache_kind(src)]
+    src = ict.find_sources(src_dir)
+    name = cache_file(ict.cache_kind(src), ict.cache_key(src)).name
+    assert name.startswith("ict-meshes-")
+    assert _names(folder) == [name]
+    assert kinds == [ict.cache_kind(src)]
     monkeypatch.setattr(ict, "_parse_sources", lambda s: (_ for _ in ()).throw(AssertionError("parsed")))
     warm = ict.load_ict_meshes(src_dir)
-    assert np.array_equal(warm.neutral.vertices, first.neutral.vertices) and set(warm.shapes) == {"browDown_L"}
+    assert np.array_equal(warm.neutral.vertices, first.neutral.vertices)
+    assert set(warm.shapes) == {"browDown_L"}
     # a changed source is a new key; the rebuild prunes the entry of the old version
     monkeypatch.undo()
     monkeypatch.setenv("FAPSTREAM_CACHE", str(folder))
     os.utime(src_dir / "browDown_L.obj", ns=(1, 1))
     ict.load_ict_meshes(src_dir)
     names = _names(folder)
-    assert len(names) == 1 and names != [name] and names[0].startswith(ict._cache_kind(src) + "-")
+    assert len(names) == 1
+    assert names != [name]
+    assert names[0].startswith(ict.cache_kind(src) + "-")
     # cache=False bypasses the cache entirely
     kinds = _spy(monkeypatch, ict)
     ict.load_ict_meshes(src_dir, cache=False)
@@ -266,8 +285,12 @@ def test_bank_cache_uses_the_helper(folder, monkeypatch):
         kinds = _spy(monkeypatch, sources)
         bank = sources.load_bank(f"dir:{TINY}")
         names = _names(folder)
-        assert kinds == ["bank"] and len(names) == 1 and names[0].startswith("bank-") and names[0].endswith(".npz")
-        assert sources.load_bank(f"dir:{TINY}") is bank and kinds == ["bank"]  # the in-memory lru_cache first
+        assert kinds == ["bank"]
+        assert len(names) == 1
+        assert names[0].startswith("bank-")
+        assert names[0].endswith(".npz")
+        assert sources.load_bank(f"dir:{TINY}") is bank
+        assert kinds == ["bank"]  # the in-memory lru_cache first
         sources._built_bank.cache_clear()
 
         def no_build(*a, **k):
@@ -275,7 +298,8 @@ def test_bank_cache_uses_the_helper(folder, monkeypatch):
 
         monkeypatch.setattr(sources, "build_bank", no_build)
         again = sources.load_bank(f"dir:{TINY}")
-        assert again.labels == bank.labels and np.array_equal(again.disp, bank.disp)
+        assert again.labels == bank.labels
+        assert np.array_equal(again.disp, bank.disp)
         (folder / names[0]).write_bytes(b"damaged")
         sources._built_bank.cache_clear()
         with pytest.raises(AssertionError, match="built although cached"):  # damaged: it rebuilds

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from fapstream.pipeline.config import load_batch, load_config
 from fapstream.errors import ConfigError
+from fapstream.pipeline.config import load_batch, load_config
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,10 +28,13 @@ def test_config_values(tmp_path):
         solver_options: {generations: 150}
     """)
     o = load_config(p)
-    assert o.size == (320, 240) and o.frames == (30, 31)  # not YAML 1.1's base-60 number 1831
+    assert o.size == (320, 240)
+    assert o.frames == (30, 31)  # not YAML 1.1's base-60 number 1831
     assert o.camera == {"yaw_deg": 35.0, "fov_deg": 30.0}
     assert o.background == pytest.approx((16 / 255, 32 / 255, 48 / 255))
-    assert o.workers is None and o.solver == "ga-paper" and o.solver_options == {"generations": 150}
+    assert o.workers is None
+    assert o.solver == "ga-paper"
+    assert o.solver_options == {"generations": 150}
 
 
 @pytest.mark.parametrize("text, where, what", [
@@ -47,7 +50,9 @@ def test_config_errors_name_file_line_and_key(tmp_path, text, where, what):
     with pytest.raises(ConfigError) as e:
         load_config(p)
     msg = str(e.value)
-    assert msg.startswith(str(p)) and where in msg and what in msg, msg
+    assert msg.startswith(str(p)), msg
+    assert where in msg, msg
+    assert what in msg, msg
 
 
 def test_batch_errors_name_the_job(tmp_path):

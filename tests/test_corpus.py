@@ -38,7 +38,8 @@ def _stated(corpus_dir):
 def test_sources_table_lists_every_file(corpus_dir):
     stated = _stated(corpus_dir)
     files = {p.name for p in corpus_dir.glob("*.fap")}
-    assert files and files == set(stated)
+    assert files
+    assert files == set(stated)
 
 
 def test_corpus_files_parse_as_stated(corpus_dir):
@@ -55,7 +56,8 @@ def _corpus_texts():
     import os
     from pathlib import Path
 
-    d = Path(os.environ.get("FAPSTREAM_SHARED", Path(__file__).resolve().parent.parent.parent / "shared")) / "fap-corpus"
+    shared = Path(os.environ.get("FAPSTREAM_SHARED", Path(__file__).resolve().parent.parent.parent / "shared"))
+    d = shared / "fap-corpus"
     return [p.read_text(encoding="latin-1") for p in sorted(d.glob("*.fap"))] if d.is_dir() else []
 
 

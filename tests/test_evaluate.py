@@ -5,7 +5,7 @@ import pytest
 from toyface import toy_rig
 
 from fapstream.bank.bank import build_bank
-from fapstream.solve import evaluate as ev
+from fapstream.solvers import evaluate as ev
 
 
 @pytest.fixture(scope="module")
@@ -17,11 +17,14 @@ def banks():
 def test_sequence_evaluation_ranks_methods(banks):
     rig_bank, key_bank = banks
     truth = ev.truth_sequence(rig_bank, key_bank, frames=30, seed=1)
-    assert truth.shape == (30, rig_bank.V, 3) and np.abs(truth).max() > 0.1
+    assert truth.shape == (30, rig_bank.V, 3)
+    assert np.abs(truth).max() > 0.1
     rows = {r.name: r for r in ev.sequence_eval(rig_bank, truth)}
     assert rows["oracle (best blend)"].rel < 1e-4  # the truth is made of the rig bank's own entries
-    assert rows["nnls"].rel < 0.05 and rows["ga"].rel < rows["nnls"].rel * 1.1 + 1e-3
-    assert rows["rbf"].rel > rows["ga"].rel and rows["ga-paper"].rel > rows["ga"].rel
+    assert rows["nnls"].rel < 0.05
+    assert rows["ga"].rel < rows["nnls"].rel * 1.1 + 1e-3
+    assert rows["rbf"].rel > rows["ga"].rel
+    assert rows["ga-paper"].rel > rows["ga"].rel
     assert rows["ga-paper"].extra["jitter"] > rows["ga"].extra["jitter"]
     key = {r.name: r for r in ev.sequence_eval(key_bank, truth)}
     assert key["oracle, 4 regions"].rel <= key["oracle (best blend)"].rel + 1e-9
@@ -32,7 +35,9 @@ def test_leave_one_out_and_table(banks):
     small = ev.subset(key_bank, list(range(8)))
     rows = ev.leave_one_out(small, variants=[v for v in ev.VARIANTS if v[1] in ("ga", "nnls")])
     text = ev.format_table(rows, "LOO")
-    assert "ga" in text and "oracle" in text and all(np.isfinite(r.rel) for r in rows)
+    assert "ga" in text
+    assert "oracle" in text
+    assert all(np.isfinite(r.rel) for r in rows)
 
 
 def test_fitness_plot(banks, tmp_path):
@@ -45,7 +50,8 @@ def test_fitness_plot(banks, tmp_path):
                        0, truth[12])
     hist = ev.fitness_history(key_bank, t)
     h = np.asarray(hist["ga-paper"])
-    assert h.shape == (4, 71) and np.all(np.diff(h, axis=1) >= 0)  # the best-ever fitness never drops
+    assert h.shape == (4, 71)
+    assert np.all(np.diff(h, axis=1) >= 0)  # the best-ever fitness never drops
     out = tmp_path / "fit.png"
     ev.plot_history(hist, str(out))
     from PIL import Image
@@ -54,8 +60,8 @@ def test_fitness_plot(banks, tmp_path):
 
 
 def test_eval_on_a_users_ground_truth_file(tmp_path, capsys):
-    from fapstream.cli import main
     from fapstream.bank.sources import load_bank
+    from fapstream.cli import main
 
     bank = load_bank("default")
     rng = np.random.default_rng(0)
@@ -70,7 +76,8 @@ def test_eval_on_a_users_ground_truth_file(tmp_path, capsys):
     import json
 
     rows = {r["name"]: r for r in json.loads(out.read_text())["sequence"]}
-    assert rows["ga"]["rel"] < 0.05 and rows["rbf"]["rel"] > rows["ga"]["rel"]
+    assert rows["ga"]["rel"] < 0.05
+    assert rows["rbf"]["rel"] > rows["ga"]["rel"]
     assert "warm start" in capsys.readouterr().out
     bad = tmp_path / "bad.npz"
     np.savez(bad, positions=positions[:, :10])

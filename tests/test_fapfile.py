@@ -30,12 +30,17 @@ BASIC = f"""2.1 test.fap 25 2
 
 def test_basic_file():
     s = parse_fap(BASIC)
-    assert s.header.version == "2.1" and s.header.name == "test.fap"
-    assert s.header.fps == 25 and s.header.nframes == 2
+    assert s.header.version == "2.1"
+    assert s.header.name == "test.fap"
+    assert s.header.fps == 25
+    assert s.header.nframes == 2
     assert [f.number for f in s.frames] == [0, 1]
     f = s.frames[1]
-    assert f.mask[2] and f.mask[30] and f.mask.sum() == 2
-    assert f.values[2] == 200 and f.values[30] == 40
+    assert f.mask[2]
+    assert f.mask[30]
+    assert f.mask.sum() == 2
+    assert f.values[2] == 200
+    assert f.values[30] == 40
     assert f.line == 5
     assert s.warnings == []
 
@@ -61,8 +66,11 @@ def test_every_real_world_variant():
     assert f0.viseme == Viseme(3, 5, 40, 1)
     assert f0.expression == Expression(1, 63, 6, 20, 0, 0)
     assert f0.values[2] == -12.5
-    assert f1.viseme == Viseme(7, 0, 63, 0) and f1.expression is None
-    assert f2.number == 3 and f2.values[18] == 1024 and not f2.mask[2]
+    assert f1.viseme == Viseme(7, 0, 63, 0)
+    assert f1.expression is None
+    assert f2.number == 3
+    assert f2.values[18] == 1024
+    assert not f2.mask[2]
     kinds = " ".join(s.warnings)
     for word in ("69 mask flags", "one value", "jump", "non-integer"):
         assert word in kinds, word
@@ -73,7 +81,8 @@ def test_every_real_world_variant():
 def test_frames_may_start_at_one_and_versions_vary():
     for version in ("2.0", "2.1", "2.2"):
         s = parse_fap(f"{version} x 2 1\n{mask(3)}\n1 5\n")
-        assert s.frames[0].number == 1 and s.warnings == []
+        assert s.frames[0].number == 1
+        assert s.warnings == []
 
 
 @pytest.mark.parametrize(
@@ -152,17 +161,19 @@ def test_writer_round_trip_exact(tmp_path):
         for uni in (3, 14, 41, 42, 47):  # unidirectional: a strict reader rejects negatives
             if uni in vals:
                 vals[uni] = abs(vals[uni])
-        vis = Viseme(int(rng.integers(0, 15)), int(rng.integers(0, 15)), int(rng.integers(0, 64)), 0) if i % 3 == 0 else None
+        vis = (Viseme(int(rng.integers(0, 15)), int(rng.integers(0, 15)), int(rng.integers(0, 64)), 0)
+               if i % 3 == 0 else None)
         exp = Expression(int(rng.integers(0, 7)), int(rng.integers(0, 64)), 0, 0, 0, 0) if i % 4 == 0 else None
         frames.append(FapFrame.from_values(i, vals, vis, exp))
     back, text = _round_trip(frames, name="round trip")
     assert text.splitlines()[0] == "2.1 round trip 25 20"
     assert all(len(line.split()) == 68 for line in text.splitlines()[1::2])
-    for a, b in zip(frames, back.frames):
+    for a, b in zip(frames, back.frames, strict=True):
         assert a.number == b.number
         assert np.array_equal(a.mask, b.mask)
         assert np.array_equal(a.values, b.values)
-        assert a.viseme == b.viseme and a.expression == b.expression
+        assert a.viseme == b.viseme
+        assert a.expression == b.expression
     # also through a file path (atomic write)
     path = tmp_path / "rt.fap"
     write_fap(path, frames, 25)
@@ -250,7 +261,8 @@ def test_reader_accepts_a_path_and_reports_missing_files(tmp_path):
 def test_format_frame_sets_high_level_flags_from_records():
     fr = FapFrame.from_values(4, {5: 10}, viseme=Viseme(1, 2, 30, 0))
     mask_line, values = format_frame(fr).splitlines()
-    assert mask_line.split()[0] == "1" and mask_line.split()[1] == "0"
+    assert mask_line.split()[0] == "1"
+    assert mask_line.split()[1] == "0"
     assert values.split() == ["4", "1", "2", "30", "0", "10"]
 
 
@@ -260,10 +272,12 @@ def test_a_leading_utf8_bom_is_accepted_with_one_warning_and_rejected_when_stric
     p = tmp_path / "bom.fap"
     p.write_bytes(b"\xef\xbb\xbf" + src.read_bytes())
     got = read_fap(p)
-    assert len(got.frames) == len(plain.frames) and got.header == plain.header
-    assert all(np.array_equal(a.values, b.values) for a, b in zip(got.frames, plain.frames))
+    assert len(got.frames) == len(plain.frames)
+    assert got.header == plain.header
+    assert all(np.array_equal(a.values, b.values) for a, b in zip(got.frames, plain.frames, strict=True))
     boms = [w for w in got.warnings if "byte-order mark" in w]
-    assert len(boms) == 1 and boms[0].startswith(f"{p}:1:")
+    assert len(boms) == 1
+    assert boms[0].startswith(f"{p}:1:")
     with pytest.raises(FapFormatError, match=r"bom\.fap:1: .*byte-order mark"):
         read_fap(p, strict=True)
     # a text stream holding the decoded mark reads the same

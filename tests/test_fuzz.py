@@ -22,4 +22,5 @@ def test_fuzzed_inputs_only_raise_the_projects_errors_under_a_memory_limit():
                        preexec_fn=_limit, timeout=1800)
     tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-40:])
     assert r.returncode == 0, tail
-    assert " passed" in tail and "failed" not in tail, tail
+    assert " passed" in tail, tail
+    assert "failed" not in tail, tail

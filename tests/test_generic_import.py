@@ -36,11 +36,14 @@ def _edit(path: Path, old: str, new: str, count: int = 1) -> None:
 
 def test_tiny_rig_imports():
     rig = load_mesh_dir(TINY)
-    assert rig.name == "tinyrig" and rig.n_vertices == 301 and len(rig.faces) == 528
+    assert rig.name == "tinyrig"
+    assert rig.n_vertices == 301
+    assert len(rig.faces) == 528
     assert sorted(rig.targets) == ["AU12_L", "AU12_R", "AU26"]  # file stems; AU26 came from a PLY
     assert check_fp_map(rig.fp_positions()) == []
     f = fapu_from_points(rig.fp_positions())
-    assert f.ES0 == pytest.approx(6.6) and f.MW0 == pytest.approx(5.0)
+    assert f.ES0 == pytest.approx(6.6)
+    assert f.MW0 == pytest.approx(5.0)
     x = rig.neutral[:, 0]
     d = np.linalg.norm(rig.targets["AU12_L"], axis=1)
     assert d[x > 0].sum() > 10 * d[x < 0].sum()  # the left target moves the face's left (+x)
@@ -48,7 +51,8 @@ def test_tiny_rig_imports():
     assert np.bincount(rig.face_part).tolist() == [464, 48, 16]
     assert set(rig.eye_vertices) == {"L", "R"}
     assert np.allclose(rig.eye_centres["L"], rig.neutral[289:295].mean(0))  # sphere fit of an octahedron
-    assert rig.pivot.tolist() == [0.0, -2.0, 0.0] and len(rig.skin_vertices) == 289
+    assert rig.pivot.tolist() == [0.0, -2.0, 0.0]
+    assert len(rig.skin_vertices) == 289
     assert rig.meta["fp_problems"] == []
 
 
@@ -74,7 +78,8 @@ def test_ignore_and_usemtl_parts(tiny):
     (tiny / "neutral.obj").write_text("\n".join(lines) + "\n")
     rig = load_mesh_dir(tiny)
     assert "draft_smile" not in rig.targets
-    assert rig.part_names == ("skin", "sclera") and np.bincount(rig.face_part).tolist() == [512, 16]
+    assert rig.part_names == ("skin", "sclera")
+    assert np.bincount(rig.face_part).tolist() == [512, 16]
 
 
 def test_ict_meshes_exported_as_a_folder(ict_dir, tmp_path):
@@ -89,7 +94,8 @@ def test_ict_meshes_exported_as_a_folder(ict_dir, tmp_path):
         write_obj(folder / f"{name}.obj", ict.neutral + ict.targets[key], ict.faces)
     (folder / "fp.yaml").write_text("fp:\n" + "".join(f'  "{k}": {v}\n' for k, v in ict.fp.items()))
     rig = load_mesh_dir(folder)
-    assert rig.n_vertices == 26719 and np.array_equal(rig.faces, ict.faces)
+    assert rig.n_vertices == 26719
+    assert np.array_equal(rig.faces, ict.faces)
     assert np.allclose(rig.neutral, ict.neutral, atol=1e-6)
     assert np.allclose(rig.targets["AU12_L"], ict.targets["AU12_L"], atol=1e-5)
     assert np.allclose(rig.targets["eyeBlink_x"], ict.targets["AU43_L"], atol=1e-5)
@@ -217,9 +223,11 @@ def test_obj_keeps_v_order_fans_polygons_and_resolves_relative_indices(tmp_path)
         "l 1 2\n"
     )
     m = read_obj(p)
-    assert m.vertices.shape == (9, 3) and m.vertices[4].tolist() == [2, 0, 0]
+    assert m.vertices.shape == (9, 3)
+    assert m.vertices[4].tolist() == [2, 0, 0]
     assert m.faces.tolist() == [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7], [4, 7, 8]]
-    assert m.face_poly.tolist() == [0, 0, 1, 1, 1] and m.n_polygons == 2
+    assert m.face_poly.tolist() == [0, 0, 1, 1, 1]
+    assert m.n_polygons == 2
     assert [m.materials[i] for i in m.face_material] == ["A", "A", "B", "B", "B"]
 
 
@@ -252,4 +260,5 @@ def test_obj_extra_vertex_columns_and_round_trip(tmp_path):
     F = np.array([[0, 1, 2], [2, 3, 4]])
     write_obj(tmp_path / "r.obj", V, F, header="round trip")
     r = read_obj(tmp_path / "r.obj")
-    assert np.array_equal(r.vertices, V) and np.array_equal(r.faces, F)
+    assert np.array_equal(r.vertices, V)
+    assert np.array_equal(r.faces, F)

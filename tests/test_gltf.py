@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from gltf_validator import validate, validator_missing
 
 from fapstream.bank.sources import load_bank
 from fapstream.errors import ConfigError
@@ -20,8 +21,7 @@ from fapstream.gltf.targets import SPLIT, WHOLE, target_layout
 from fapstream.gltf.writer import Animation, write_gltf
 from fapstream.pipeline.options import PlayOptions
 from fapstream.pipeline.play import play
-from fapstream.solve.base import region_layout
-from gltf_validator import validate, validator_missing
+from fapstream.solvers.base import region_layout
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
@@ -49,8 +49,8 @@ def _assert_valid(path):
 
 
 @pytest.fixture(scope="module")
-def head():
-    return load_bank("default")
+def head(default_bank):
+    return default_bank
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +104,8 @@ def test_ict_facekit_frames_rebuild_from_the_glb(tmp_path, ict):
 def test_whole_face_solutions_use_whole_entry_targets_and_rebuild(tmp_path, head):
     glb, meshes = _play_both(tmp_path, SAMPLES / "smile.fap", solver_options={"regions": "off"})
     g = GltfFile(glb)
-    assert set(g.target_names()) <= set(head.labels) and "@" not in "".join(g.target_names())
+    assert set(g.target_names()) <= set(head.labels)
+    assert "@" not in "".join(g.target_names())
     assert _worst(g, meshes, range(0, len(meshes), 5)) <= TOLERANCE * face_size(head)
 
 
@@ -143,12 +144,18 @@ def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
     g = GltfFile(glb).gltf
     names = g.meshes[0].extras["targetNames"]
     layout = target_layout(head.with_layout(region_layout(head, "auto")), SPLIT)  # what the default solver plays
-    assert names == list(layout.names) and all("@" in n for n in names) and "joy_high@brow_left" in names
+    assert names == list(layout.names)
+    assert all("@" in n for n in names)
+    assert "joy_high@brow_left" in names
     assert len(g.meshes[0].primitives[0].targets) == len(names)
-    assert {m.name for m in g.materials} >= {"skin", "lips", "iris", "teeth"} and "cornea" not in {m.name for m in g.materials}
+    assert {m.name for m in g.materials} >= {"skin", "lips", "iris", "teeth"}
+    assert "cornea" not in {m.name for m in g.materials}
     extras = g.asset.extras["fapstream"]
-    assert extras["solver"] == "ga" and extras["seed"] == 3 and extras["fps"] == 25
-    assert extras["input"].endswith("smile.fap") and extras["bank"] == head.name
+    assert extras["solver"] == "ga"
+    assert extras["seed"] == 3
+    assert extras["fps"] == 25
+    assert extras["input"].endswith("smile.fap")
+    assert extras["bank"] == head.name
     assert g.asset.generator.startswith("fapstream ")
     samplers = g.animations[0].samplers
     assert {s.interpolation for s in samplers} == {"STEP"}
@@ -160,7 +167,8 @@ def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
     assert len(sparse) > len(names) // 2
     # parts hold their own vertices: together they cover every drawn vertex, the skin only its own
     counts = [g.accessors[p.attributes.POSITION].count for p in g.meshes[0].primitives]
-    assert counts[0] < head.V and sum(counts) >= head.V - len(np.concatenate(list(head.eye_vertices.values())))
+    assert counts[0] < head.V
+    assert sum(counts) >= head.V - len(np.concatenate(list(head.eye_vertices.values())))
     assert all(b.byteOffset % 4 == 0 for b in g.bufferViews)
 
 
@@ -175,9 +183,11 @@ def test_weights_only_carries_the_same_targets_and_keyframes_in_a_fraction_of_th
           for c in a.gltf.animations[0].channels}
     cb = {(b.gltf.nodes[c.target.node].name, c.target.path): b.read(b.gltf.animations[0].samplers[c.sampler].output)
           for c in b.gltf.animations[0].channels}
-    assert ca.keys() == cb.keys() and all(np.array_equal(ca[k], cb[k]) for k in ca)
+    assert ca.keys() == cb.keys()
+    assert all(np.array_equal(ca[k], cb[k]) for k in ca)
     r = _cli("bank", "export", "default", "-o", tmp_path / "face.glb", "-q")
-    assert r.returncode == 0 and GltfFile(tmp_path / "face.glb").target_names() == b.target_names()
+    assert r.returncode == 0
+    assert GltfFile(tmp_path / "face.glb").target_names() == b.target_names()
 
 
 # ------------------------------------------------------------------------------------ the skin
@@ -189,7 +199,8 @@ def test_quaternions_round_trip_rotations():
         R = rotation_matrix(*rng.uniform(-1.5, 1.5, 3))
         assert np.allclose(quaternion_matrix(quaternion(R)), R, atol=1e-12)
         axis, angle = axis_angle(R)
-        assert np.isclose(np.linalg.norm(axis), 1.0) and 0 <= angle <= np.pi
+        assert np.isclose(np.linalg.norm(axis), 1.0)
+        assert 0 <= angle <= np.pi
     assert np.allclose(quaternion(np.eye(3)), [0, 0, 0, 1])
     assert np.allclose(quaternion_matrix(quaternion(np.diag([1.0, -1.0, -1.0]))), np.diag([1.0, -1.0, -1.0]))
 
@@ -218,7 +229,7 @@ def test_the_skin_reproduces_apply_pose_and_its_neck_error_falls_with_the_levels
     eyes = np.array([[0.3, -0.2], [0.25, -0.1]])
     thrust = np.array([0.05, -0.03])
     pos = head.neutral.copy()
-    for side, dz in zip("LR", thrust):
+    for side, dz in zip("LR", thrust, strict=True):
         pos[head.eye_vertices[side], 2] += dz
     truth = apply_pose(pos, head.head_pivot, angles, eyes, head.eye_vertices, head.eye_centres, head.head_follow)
     errors = {}
@@ -228,11 +239,13 @@ def test_the_skin_reproduces_apply_pose_and_its_neck_error_falls_with_the_levels
         errors[levels] = np.abs(out - truth).max() / size
     assert errors[NECK_LEVELS] <= TOLERANCE
     # the blend of two rotations one level apart: the error falls about as 1 / levels^2
-    assert errors[2] > 3 * errors[4] and errors[4] > 8 * errors[NECK_LEVELS], errors
+    assert errors[2] > 3 * errors[4], errors
+    assert errors[4] > 8 * errors[NECK_LEVELS], errors
     sk = skeleton(head)
     eye_ids = np.concatenate([head.eye_vertices[s] for s in "LR"])
     assert np.allclose(_skinned(sk, head.neutral, angles, eyes, thrust)[eye_ids], truth[eye_ids], atol=1e-9 * size)
-    assert np.allclose(sk.weights.sum(axis=1), 1.0) and (sk.joints[sk.weights == 0] == 0).all()
+    assert np.allclose(sk.weights.sum(axis=1), 1.0)
+    assert (sk.joints[sk.weights == 0] == 0).all()
     rest = _skinned(sk, head.neutral, np.zeros(3), np.zeros((2, 2)), np.zeros(2))
     assert np.allclose(rest, head.neutral, atol=1e-9 * size)
 
@@ -253,7 +266,9 @@ def test_eye_rotation_signs_follow_the_fap_table_in_the_asset(head):
 
 def _one_error_line(r, expect):
     lines = [ln for ln in r.stderr.strip().splitlines() if ln]
-    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("fapplay: error: "), r.stderr
+    assert r.returncode == 2, r.stderr
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("fapplay: error: "), r.stderr
     assert expect in lines[0], lines[0]
 
 
@@ -265,7 +280,7 @@ def _one_error_line(r, expect):
     ("audio", ["samples/smile.fap", "-o", "{tmp}/clip.glb", "--audio", "samples/smile.fap"], "audio"),
     ("bank export folder", ["bank", "export", "default", "-o", "{tmp}/nowhere/face.glb"], "nowhere"),
     ("bank export kind", ["bank", "export", "default", "-o", "{tmp}/face.obj"], "ends in .glb or .gltf"),
-    ("weights-only video", ["samples/smile.fap", "-o", "{tmp}/clip.mp4", "--weights-only"], "--weights-only"),
+    ("weights-only video", ["samples/smile.fap", "-o", "{tmp}/clip.mp4", "--weights-only"], "weights_only option"),
 ])
 def test_bad_input_is_one_line_and_leaves_no_file(tmp_path, case, args, expect):
     (tmp_path / "dir.glb").mkdir()
@@ -315,4 +330,5 @@ def test_whole_targets_refuse_region_weights(head):
 def test_the_manifest_beside_a_clip_records_it(tmp_path):
     play(SAMPLES / "smile.fap", tmp_path / "clip.glb", PlayOptions(frames=(0, 5)))
     m = json.loads((tmp_path / "clip.glb.json").read_text())
-    assert m["frames"] == 5 and m["output"].endswith("clip.glb")
+    assert m["frames"] == 5
+    assert m["output"].endswith("clip.glb")

@@ -6,11 +6,11 @@ import shutil
 import subprocess
 
 import pytest
+from test_gltf import SAMPLES
 
 from fapstream.gltf.rebuild import GltfFile
 from fapstream.pipeline.options import PlayOptions
 from fapstream.pipeline.play import play
-from test_gltf import SAMPLES
 
 SCRIPT = r"""
 import bpy, json, sys

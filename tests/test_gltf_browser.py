@@ -3,16 +3,15 @@ head turned and the eyes closing, and its face silhouette matches the player's o
 
 import numpy as np
 import pytest
-
 from browser import browser_missing, iou, render_glb, silhouette
+from test_gltf import SAMPLES
+
 from fapstream.bank.sources import load_bank
 from fapstream.gltf.rebuild import GltfFile
 from fapstream.pipeline.options import PlayOptions
 from fapstream.pipeline.play import play
 from fapstream.pipeline.prepare import framing_vertices
 from fapstream.render import Renderer, RenderSettings
-
-from test_gltf import SAMPLES
 
 BG = (0.0, 0.55, 0.0)  # no face part is this green
 SIZE = (320, 240)
@@ -49,8 +48,10 @@ def test_three_js_in_chromium_shows_the_players_face(tmp_path, request, bank_fix
     fps = asset.gltf.asset.extras["fapstream"]["fps"]
     theirs, info = render_glb(glb, i / fps, cam.pose, cam.yfov, cam.aspect, cam.znear, cam.zfar, size=SIZE,
                               background=BG, flat_color=(1.0, 1.0, 1.0), info=True)
-    assert info["morphTargets"] == len(asset.target_names()) and info["skinnedMeshes"] >= 1, info
-    assert info["clips"] == 1 and info["morphTargetNames"] == asset.target_names()
+    assert info["morphTargets"] == len(asset.target_names()), info
+    assert info["skinnedMeshes"] >= 1, info
+    assert info["clips"] == 1
+    assert info["morphTargetNames"] == asset.target_names()
     a, b, still = silhouette(ours, BG), silhouette(theirs, BG), silhouette(rest, BG)
     assert b.mean() > 0.05, "the browser drew (almost) nothing"
     assert not b.all(), "the browser's canvas is covered"

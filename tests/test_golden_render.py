@@ -12,8 +12,16 @@ import pytest
 
 from fapstream.face.rig import PART_NAMES
 from fapstream.render import CameraSettings, Renderer, RenderSettings
-from fapstream.testing import (Tolerance, WobbleSource, assert_matches_golden, compare_images, load_png, parts_mesh,
-                               sphere_mesh, torus_mesh)
+from fapstream.testing import (
+    Tolerance,
+    WobbleSource,
+    assert_matches_golden,
+    compare_images,
+    load_png,
+    parts_mesh,
+    sphere_mesh,
+    torus_mesh,
+)
 
 HERE = Path(__file__).resolve().parent
 GOLDENS = HERE / "goldens" / "render"
@@ -57,9 +65,9 @@ def test_an_altered_golden_fails_and_writes_difference_images(tmp_path):
 
     altered = load_png(golden).copy()
     altered[40:60, 60:90] = (255, 0, 255)
-    from fapstream.testing import save_png
+    from fapstream.testing import save_golden_png
 
-    save_png(altered, golden)
+    save_golden_png(altered, golden)
     with pytest.raises(AssertionError, match="sphere_front.png does not match") as info:
         assert_matches_golden(image, golden, failure_dir=tmp_path / "failures")
     assert "pytest --update-goldens" in str(info.value)
@@ -67,7 +75,8 @@ def test_an_altered_golden_fails_and_writes_difference_images(tmp_path):
     np.testing.assert_array_equal(load_png(out / "sphere_front-actual.png"), image)
     np.testing.assert_array_equal(load_png(out / "sphere_front-expected.png"), altered)
     diff = load_png(out / "sphere_front-diff.png").astype(int)
-    assert diff[50, 75, 0] > 200 and diff[5, 5, 0] < 60  # red where they differ, dim elsewhere
+    assert diff[50, 75, 0] > 200
+    assert diff[5, 5, 0] < 60  # red where they differ, dim elsewhere
 
     assert_matches_golden(image, golden, update=True)  # update rewrites the golden
     np.testing.assert_array_equal(load_png(golden), image)
@@ -84,14 +93,20 @@ def test_compare_images_measures_and_judges():
     rng = np.random.default_rng(0)
     a = rng.integers(0, 256, (32, 48, 3), dtype=np.uint8)
     same = compare_images(a, a.copy())
-    assert same.passed and same.max_abs_diff == 0 and same.mean_abs_diff == 0 and bool(same)
+    assert same.passed
+    assert same.max_abs_diff == 0
+    assert same.mean_abs_diff == 0
+    assert bool(same)
 
     noisy = np.clip(a.astype(int) + rng.integers(-1, 2, a.shape), 0, 255).astype(np.uint8)
     r = compare_images(noisy, a)
-    assert r.passed and r.max_abs_diff == 1 and r.fraction_over == 0
+    assert r.passed
+    assert r.max_abs_diff == 1
+    assert r.fraction_over == 0
     shifted = np.clip(a.astype(int) + 3, 0, 255).astype(np.uint8)
     r = compare_images(shifted, a)
-    assert not r.passed and r.fraction_over == 0  # a global shift fails on the mean, not per pixel
+    assert not r.passed
+    assert r.fraction_over == 0  # a global shift fails on the mean, not per pixel
 
     edge = a.copy()
     edge[0, :2] = 255 - edge[0, :2]  # two flipped pixels of 1536: within the default fraction
@@ -100,9 +115,12 @@ def test_compare_images_measures_and_judges():
     block = a.copy()
     block[:8, :8] = 255 - block[:8, :8]
     r = compare_images(block, a)
-    assert not r.passed and r.pixels_over > 50 and "differ by more than" in r.describe()
+    assert not r.passed
+    assert r.pixels_over > 50
+    assert "differ by more than" in r.describe()
     assert compare_images(a, a, Tolerance.exact()).passed  # exact on identical images passes
     assert compare_images(noisy, a, 0).passed is False  # an int tolerance is the per-pixel limit
 
     r = compare_images(a[:16], a)
-    assert not r.passed and "shape" in r.describe()
+    assert not r.passed
+    assert "shape" in r.describe()

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fapstream.head import build as head
-from fapstream.head.geometry import mirror_map
 from fapstream.face.aus import ACTION_UNITS, target_names
 from fapstream.face.fpcheck import check_fp_map
 from fapstream.face.rig import PART_NAMES
+from fapstream.head import build as head
+from fapstream.head.geometry import mirror_map
 from fapstream.mpeg4.fapu import fapu_from_points
 from fapstream.mpeg4.fdp import FP_IDS, SURFACE_FPS
 
@@ -92,7 +92,8 @@ def test_size_units_and_check(rig):
     used = {rig.part_names[i] for i in np.unique(rig.face_part)}
     assert {"skin", "lips", "brows", "sclera", "iris", "pupil", "teeth", "gums", "tongue", "mouth", "lashes",
             "hair"} <= used
-    assert rig.meta["vertices"] == rig.n_vertices and rig.meta["generator_version"]
+    assert rig.meta["vertices"] == rig.n_vertices
+    assert rig.meta["generator_version"]
     import json
 
     json.dumps(rig.meta)  # plain data: banks copy it into their JSON
@@ -139,10 +140,13 @@ def test_fp_map_passes_geometric_checks(rig):
     assert P["2.1"][1] == pytest.approx(V[front_mid, 1].min())  # chin bottom: the lowest point of the chin
     for pupil, side in (("3.5", "L"), ("3.6", "R")):
         c = rig.eye_centres[side]
-        assert P[pupil][0] == pytest.approx(c[0]) and P[pupil][1] == pytest.approx(c[1])
+        assert P[pupil][0] == pytest.approx(c[0])
+        assert P[pupil][1] == pytest.approx(c[1])
         assert P[pupil][2] > c[2] + 1.0
         assert rig.fp[pupil] in set(rig.eye_vertices[side].tolist())
-    assert P["3.5"][0] > 0 and P["8.3"][0] > 0 and P["4.1"][0] > 0
+    assert P["3.5"][0] > 0
+    assert P["8.3"][0] > 0
+    assert P["4.1"][0] > 0
 
 
 def test_fapu_plausible(rig):
@@ -168,7 +172,8 @@ def test_every_action_unit_is_present_and_finite(rig):
     assert set(target_names()) <= set(rig.targets)
     for name in target_names():
         d = rig.targets[name]
-        assert d.dtype == np.float32 and d.shape == (rig.n_vertices, 3)
+        assert d.dtype == np.float32
+        assert d.shape == (rig.n_vertices, 3)
         assert np.isfinite(d).all()
         assert np.abs(d).max() > 0.05, f"{name} does nothing"
         limit = 6.0 if name == "AU27" else 3.5  # mouth stretch: the chin travels ~5 cm
@@ -294,12 +299,13 @@ def test_blends_of_lid_units_keep_clear_of_the_eyeball(rig):
     T = np.stack([rig.targets[u][near] for u in units])
     for ws in itertools.product((0.0, 0.5, 1.0), repeat=len(units)):
         P = rig.neutral[near] + np.tensordot(np.array(ws), T, axes=1)
-        assert np.linalg.norm(P - c, axis=1).min() >= radius, dict(zip(units, ws))
+        assert np.linalg.norm(P - c, axis=1).min() >= radius, dict(zip(units, ws, strict=True))
 
 
 def test_smile_pulls_the_corner_up_and_out(rig):
     d = rig.targets["AU12_L"][rig.fp["8.3"]]
-    assert d[1] > 0.4 and d[0] > 0.2
+    assert d[1] > 0.4
+    assert d[0] > 0.2
     d = rig.targets["AU15_L"][rig.fp["8.3"]]
     assert d[1] < -0.3
 
@@ -319,7 +325,8 @@ def test_secondary_effects_move_skin_off_the_fps(rig):
     fore = rig.skin_vertices[(np.abs(V[rig.skin_vertices, 0] - 0.5) < 1.0)
                              & (V[rig.skin_vertices, 1] > 3.0) & (V[rig.skin_vertices, 1] < 6.0)]
     dz = rig.targets["AU1_L"][fore, 2]
-    assert dz.min() < -0.03 and dz.max() > 0.0  # grooves and ridges, not a uniform shift
+    assert dz.min() < -0.03
+    assert dz.max() > 0.0  # grooves and ridges, not a uniform shift
     del N
 
 
@@ -361,12 +368,14 @@ def test_corrupt_cache_is_rebuilt(tmp_path, monkeypatch, rig):
     path = head.cache_path()
     path.write_bytes(b"not a zip file")
     r = head.default_rig()
-    assert built == [1] and r is not None
+    assert built == [1]
+    assert r is not None
     # the rebuilt rig was written back and loads on its own
     monkeypatch.setattr(head, "_memory", {})
     r2 = head.default_rig()
     assert built == [1]
-    assert np.array_equal(r2.neutral, rig.neutral) and r2.fp == rig.fp
+    assert np.array_equal(r2.neutral, rig.neutral)
+    assert r2.fp == rig.fp
 
 
 def test_unwritable_cache_is_not_fatal(tmp_path, monkeypatch, rig):

@@ -9,14 +9,14 @@ import sys
 import textwrap
 from fractions import Fraction
 
+import limits
 import numpy as np
 import pytest
 
-import limits
-
 from fapstream.errors import RenderError
-from fapstream.render import open_writer, probe_media
-from fapstream.render.video import check_audio, ffmpeg_exe
+from fapstream.render import open_writer
+from fapstream.render.ffmpeg import check_audio, ffmpeg_exe
+from fapstream.testing import probe_media
 
 CPU_SECONDS = 5
 # peak resident memory a child (and each ffmpeg it ran) may reach: decoding the whole track into memory, as
@@ -54,14 +54,15 @@ def run_limited(code: str, *args: str) -> str:
     assert proc.returncode == 0, f"exit {proc.returncode}: {proc.stderr[-2000:]}"
     out, _, rss = proc.stdout.rpartition("RSS ")
     own, children = (int(x) for x in rss.split())
-    assert own < PEAK_RSS_KB and children < PEAK_RSS_KB, f"peak resident KB: child {own}, ffmpeg {children}"
+    assert own < PEAK_RSS_KB, f"peak resident KB: child {own}, ffmpeg {children}"
+    assert children < PEAK_RSS_KB, f"peak resident KB: child {own}, ffmpeg {children}"
     return out
 
 
 def test_check_audio_of_ten_hours_decodes_only_a_second(long_flac):
     out = run_limited("""
         import sys
-        from fapstream.render.video import check_audio
+        from fapstream.render.ffmpeg import check_audio
         print(check_audio(sys.argv[1]))
         """, long_flac)
     assert float(out) == HOURS * 3600
@@ -99,11 +100,12 @@ def test_joining_segments_with_a_ten_hour_track_reads_only_the_clip(tmp_path, lo
     run_limited("""
         import sys
         from fractions import Fraction
-        from fapstream.render.video import finish_video
+        from fapstream.render.ffmpeg import finish_video
         finish_video(sys.argv[3:], sys.argv[2], 8, Fraction(25), sys.argv[1])
         """, long_flac, out, *segments)
     info = probe_media(out)
-    assert info.frames == 8 and info.audio_duration == pytest.approx(8 / 25, abs=1 / 8000)
+    assert info.frames == 8
+    assert info.audio_duration == pytest.approx(8 / 25, abs=1 / 8000)
 
 
 def test_check_audio_still_rejects_files_without_an_audio_stream(tmp_path):

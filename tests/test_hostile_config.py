@@ -1,8 +1,9 @@
 """Hostile YAML in --config and batch files: a "billion laughs" of nested aliases, a non-UTF-8 file, a file too big
 (or endless), nesting too deep, integers too long, control characters, and values whose repr() is huge. Each ends
 in one ConfigError line naming the file and line, never in a traceback, a MemoryError or a run that has to be
-killed. Anything that could run away runs in a child process under resource limits (2 GiB of address space, a few
-CPU seconds), and the test asserts the project's error, not a kill."""
+killed. What could run away if a limit failed (alias expansion, nesting a hundred thousand deep, an endless file)
+runs in a child process under resource limits (2 GiB of address space, a few CPU seconds), and the test asserts
+the project's error, not a kill; the rest runs ``fapplay`` in this process (the ``fapplay`` fixture)."""
 
 from __future__ import annotations
 
@@ -10,9 +11,8 @@ import subprocess
 import textwrap
 from pathlib import Path
 
-import pytest
-
 import limits
+import pytest
 
 from fapstream.errors import ConfigError
 from fapstream.pipeline import config
@@ -31,17 +31,19 @@ def run_limited(code: str, *args: str) -> subprocess.CompletedProcess:
     return limits.run_limited(code, *args, cpu_seconds=CPU_SECONDS)
 
 
-def fapplay(*argv) -> subprocess.CompletedProcess:
-    """``fapplay ARGV`` in a limited child."""
-    return run_limited("import sys\nfrom fapstream.cli import main\nsys.exit(main(sys.argv[1:]))\n",
+def fapplay_limited(*argv) -> tuple[int, str, str]:
+    """``fapplay ARGV`` in a limited child: (exit code, stdout, stderr), as the ``fapplay`` fixture gives them."""
+    proc = run_limited("import sys\nfrom fapstream.cli import main\nsys.exit(main(sys.argv[1:]))\n",
                        *map(str, argv))
+    return proc.returncode, proc.stdout, proc.stderr
 
 
-def assert_one_line_error(proc: subprocess.CompletedProcess, path, line: int, found: str) -> str:
+def assert_one_line_error(run, path, line: int, found: str) -> str:
     """The CLI failed (exit 2) with exactly one line naming ``path:line`` and containing ``found``."""
-    err = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr[-2000:]
-    assert len(err) == 1, proc.stderr[-2000:]
+    code, _, stderr = run
+    err = stderr.strip().splitlines()
+    assert code == 2, stderr[-2000:]
+    assert len(err) == 1, stderr[-2000:]
     assert err[0].startswith(f"fapplay: error: {path}:{line}: "), err[0]
     assert found in err[0], err[0]
     return err[0]
@@ -84,7 +86,9 @@ def test_the_billion_laughs_reproducer_is_an_error_at_its_line(tmp_path):
     past = first_level_past_the_limit(10, lambda n: 1 + 9 * n)
     assert 3 <= past <= 7
     for argv, path, first in both_ways(tmp_path, body):
-        line = assert_one_line_error(fapplay(*argv), path, first + past, f"expected at most {MAX_NODES:,} YAML values")
+        # a child under limits: 9**9 values if the alias limit failed
+        line = assert_one_line_error(fapplay_limited(*argv), path, first + past,
+                                     f"expected at most {MAX_NODES:,} YAML values")
         assert len(line) < 300
 
 
@@ -154,7 +158,7 @@ def test_the_limits_hold_without_libyaml(tmp_path):
 
 
 @pytest.mark.parametrize("kind", ["config", "batch"])
-def test_a_latin1_file_names_the_line_and_byte(tmp_path, kind):
+def test_a_latin1_file_names_the_line_and_byte(tmp_path, kind, fapplay):
     p = tmp_path / f"{kind}.yaml"
     text = ("size: 320x240\n# café au lait\n" if kind == "config" else
             f"jobs:\n  - input: {SMILE}\n    output: out.mp4   # café\n")
@@ -182,15 +186,14 @@ def test_a_control_character_names_its_line(tmp_path):
 # -- 3. size, depth, numbers ----------------------------------------------------------------------------------
 
 
-def test_a_file_past_the_size_limit_is_refused_unread(tmp_path):
+def test_a_file_past_the_size_limit_is_refused_unread(tmp_path, fapplay):
     p = tmp_path / "big.yaml"
     with open(p, "wb") as f:
         f.truncate(50 << 20)  # sparse: 50 MB of NUL bytes, as long as the 531,916-job reproducer
-    proc = fapplay("batch", p)
-    assert_one_line_error(proc, p, 1, "expected a YAML file of at most 16 MiB, found 50 MiB")
+    assert_one_line_error(fapplay("batch", p), p, 1, "expected a YAML file of at most 16 MiB, found 50 MiB")
 
 
-def test_a_50_mb_batch_file_of_531916_jobs_is_refused_at_once(tmp_path):
+def test_a_50_mb_batch_file_of_531916_jobs_is_refused_at_once(tmp_path, fapplay):
     p = tmp_path / "jobs.yaml"
     job = f"  - {{input: {SMILE}, output: out/j.mp4}}\n"
     n = (50 << 20) // len(job)
@@ -224,11 +227,13 @@ def test_a_file_of_exactly_the_limit_is_read(tmp_path):
 
 
 @pytest.mark.parametrize("depth", [MAX_DEPTH, 100_000])  # with the mapping around it: one level too many
-def test_nesting_too_deep_is_an_error_not_a_recursion_error(tmp_path, depth):
+def test_nesting_too_deep_is_an_error_not_a_recursion_error(tmp_path, depth, fapplay):
     p = tmp_path / "deep.yaml"
     p.write_text("seed: 1\ncamera: " + "[" * depth + "]" * depth + "\n")
-    proc = fapplay(SMILE, "-o", tmp_path / "x.mp4", "--config", p)
-    assert_one_line_error(proc, p, 2, "nest" if depth > 1000 else f"expected YAML nested at most {MAX_DEPTH}")
+    # a hundred thousand levels in a child under limits: a stack overflow there if the depth limit failed
+    run = fapplay_limited if depth > 1000 else fapplay
+    result = run(SMILE, "-o", tmp_path / "x.mp4", "--config", p)
+    assert_one_line_error(result, p, 2, "nest" if depth > 1000 else f"expected YAML nested at most {MAX_DEPTH}")
 
 
 def test_nesting_up_to_the_limit_is_read(tmp_path):
@@ -241,12 +246,11 @@ def test_nesting_up_to_the_limit_is_read(tmp_path):
 
 
 @pytest.mark.parametrize("digits", [MAX_INT_DIGITS + 1, 5000])
-def test_an_integer_too_long_is_an_error_at_its_line(tmp_path, digits):
+def test_an_integer_too_long_is_an_error_at_its_line(tmp_path, digits, fapplay):
     p = tmp_path / "c.yaml"
     p.write_text("size: 320x240\nseed: " + "9" * digits + "\n")
-    proc = fapplay(SMILE, "-o", tmp_path / "x.mp4", "--config", p)
-    assert_one_line_error(proc, p, 2, f"expected an integer of at most {MAX_INT_DIGITS} digits, found one of "
-                                      f"{digits:,}")
+    assert_one_line_error(fapplay(SMILE, "-o", tmp_path / "x.mp4", "--config", p), p, 2,
+                          f"expected an integer of at most {MAX_INT_DIGITS} digits, found one of {digits:,}")
 
 
 def test_integers_up_to_the_limit_still_read(tmp_path):
@@ -283,11 +287,14 @@ def test_short_repr_of_huge_values_costs_only_its_length():
     for _ in range(9):
         x = [x] * 9  # 9**10 items shared by reference: repr() would not finish
     shown = short_repr(x)
-    assert len(shown) == SHOWN_CHARS and shown.startswith("[[[[") and shown.endswith("...")
+    assert len(shown) == SHOWN_CHARS
+    assert shown.startswith("[[[[")
+    assert shown.endswith("...")
     assert len(short_repr("y" * 10 ** 7)) == SHOWN_CHARS
     assert short_repr(10 ** 5000) == "<int of 16610 bits>"
     assert short_repr({"k" * 1000: 1}, 20) == "{'kkkkkkkkkkkkkkk..."
-    assert shorten("p" * 500) == "p" * (SHOWN_CHARS - 3) + "..." and shorten("short") == "short"
+    assert shorten("p" * 500) == "p" * (SHOWN_CHARS - 3) + "..."
+    assert shorten("short") == "short"
 
 
 def test_messages_show_a_huge_value_in_one_short_line(tmp_path):
@@ -296,7 +303,8 @@ def test_messages_show_a_huge_value_in_one_short_line(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_config(p)
     msg = str(e.value)
-    assert msg.startswith(f"{p}:1: camera: expected a mapping") and "\n" not in msg
+    assert msg.startswith(f"{p}:1: camera: expected a mapping")
+    assert "\n" not in msg
     assert len(msg) <= len(str(p)) + config.MESSAGE_CHARS + 20
 
 
@@ -306,7 +314,8 @@ def test_huge_keys_and_names_are_cut_in_messages(tmp_path):
     p.write_text(f'"{key}": 1\n')
     with pytest.raises(ConfigError) as e:
         load_config(p)
-    assert str(e.value).startswith(f"{p}:1: {'k' * (SHOWN_CHARS - 3)}...: unknown key") and len(str(e.value)) < 700
+    assert str(e.value).startswith(f"{p}:1: {'k' * (SHOWN_CHARS - 3)}...: unknown key")
+    assert len(str(e.value)) < 700
     b = tmp_path / "b.yaml"
     b.write_text(f"jobs:\n  - {{input: {SMILE}, output: a.mp4, name: [{', '.join(['0'] * 10_000)}]}}\n")
     with pytest.raises(ConfigError) as e:
@@ -316,7 +325,8 @@ def test_huge_keys_and_names_are_cut_in_messages(tmp_path):
     d.write_text(f"{key}x: 1\n{key}x: 2\n".replace(key, "d" * 100))
     with pytest.raises(ConfigError) as e:
         load_config(d)
-    assert str(e.value).startswith(f"{d}:2: invalid YAML (duplicate key 'ddd") and len(str(e.value)) < 200
+    assert str(e.value).startswith(f"{d}:2: invalid YAML (duplicate key 'ddd")
+    assert len(str(e.value)) < 200
 
 
 @pytest.mark.parametrize("value", ["!!float abc", "!!bool abc", "!!timestamp abc", "!!timestamp 2020-99-99",
@@ -326,4 +336,5 @@ def test_an_explicit_tag_its_value_cannot_take_is_an_error_at_its_line(tmp_path,
     p.write_text(f"size: 320x240\nseed: {value}\n")
     with pytest.raises(ConfigError) as e:
         load_config(p)
-    assert str(e.value).startswith(f"{p}:2: invalid YAML (") and "\n" not in str(e.value), str(e.value)
+    assert str(e.value).startswith(f"{p}:2: invalid YAML ("), str(e.value)
+    assert "\n" not in str(e.value), str(e.value)

@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fapstream.bank.sources import load_bank
 from fapstream.cli import main
 from fapstream.errors import FapstreamError
 from fapstream.util.npzio import Npz
@@ -19,8 +18,8 @@ SMILE = str(ROOT / "samples" / "smile.fap")
 
 
 @pytest.fixture(scope="module")
-def V():
-    return load_bank("default").V
+def V(default_bank):
+    return default_bank.V
 
 
 def _encode(tmp_path, capsys, **arrays):
@@ -50,7 +49,10 @@ def test_bad_encoder_archives_give_one_line(tmp_path, capsys, V, case, expect):
     elif case == "text":
         arrays["positions"] = np.full((2, V, 3), "x")
     code, err = _encode(tmp_path, capsys, **arrays)
-    assert code == 2 and len(err) == 1 and "m.npz" in err[0] and expect in err[0], err
+    assert code == 2, err
+    assert len(err) == 1, err
+    assert "m.npz" in err[0], err
+    assert expect in err[0], err
     assert not (tmp_path / "a.fap").exists()
 
 
@@ -61,7 +63,8 @@ def test_object_arrays_and_text_files_named_npz(tmp_path, capsys, V):
     (tmp_path / "t.npz").write_text("just some text\n")
     assert main(["encode", str(tmp_path / "t.npz"), "-o", str(tmp_path / "a.fap"), "-q"]) == 2
     err = capsys.readouterr().err
-    assert "t.npz: not a readable .npz" in err and "pickled" not in err
+    assert "t.npz: not a readable .npz" in err
+    assert "pickled" not in err
 
 
 def _bomb(path: Path, name: str, shape: tuple, dtype="<f4") -> None:
@@ -88,8 +91,9 @@ def test_a_zip_bomb_and_a_huge_declared_shape_are_refused_before_decompressing(t
             "except Exception as e:\n"
             "    print(type(e).__name__, e)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and r.stdout.startswith("FapstreamError") and "member 'disp': declares 2060 MiB" in r.stdout, \
-        r.stdout + r.stderr
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.startswith("FapstreamError"), r.stdout + r.stderr
+    assert "member 'disp': declares 2060 MiB" in r.stdout, r.stdout + r.stderr
     liar = tmp_path / "liar.npz"
     with zipfile.ZipFile(liar, "w") as z:
         with z.open("disp.npy", "w") as fh:
@@ -107,7 +111,8 @@ def test_fapplay_check_with_a_corrupt_golden_or_a_golden_path_that_is_a_file(tmp
     capsys.readouterr()
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "frame_0000.png: not a readable golden PNG" in err[0], err
+    assert len(err) == 1, err
+    assert "frame_0000.png: not a readable golden PNG" in err[0], err
     f = tmp_path / "file"
     f.write_text("x")
     assert main(["check", SMILE, "--golden", str(f), "--update", "-q"]) == 2
@@ -162,5 +167,7 @@ def test_bad_bank_files_give_one_line_naming_the_member(tmp_path, capsys, tiny_b
     for argv in (["bank", "info", str(path)], [SMILE, "-o", str(tmp_path / "c.mp4"), "--bank", str(path), "-q"]):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "bank.npz" in err[0] and expect in err[0], err
+        assert len(err) == 1, err
+        assert "bank.npz" in err[0], err
+        assert expect in err[0], err
     assert not (tmp_path / "c.mp4").exists()

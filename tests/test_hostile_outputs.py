@@ -26,7 +26,9 @@ def _cli(args, cwd):
 
 def _one_error_line(r, expect):
     lines = [ln for ln in r.stderr.strip().splitlines() if ln]
-    assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith("fapplay: error: "), r.stderr
+    assert r.returncode == 2, r.stderr
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("fapplay: error: "), r.stderr
     assert expect in lines[0], lines[0]
 
 
@@ -51,7 +53,9 @@ def test_targets_that_are_folders_fail_before_any_work_and_leave_nothing(tmp_pat
         args, expect = ["encode", str(tmp_path / "x.npz"), "-o", str(tmp_path / "a.fap"), "-q"], ""
     r = _cli(args, tmp_path)
     if case == "encode":
-        assert r.returncode == 2 and "fapplay: error: " in r.stderr and "Traceback" not in r.stderr, r.stderr
+        assert r.returncode == 2, r.stderr
+        assert "fapplay: error: " in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr, r.stderr
     else:
         _one_error_line(r, expect)
     assert not out.is_file()
@@ -80,7 +84,8 @@ def test_leftovers_of_killed_runs_are_removed_by_the_next_write_of_the_same_outp
     stale_dir.mkdir()
     removed = remove_leftovers(target)
     assert sorted(removed) == sorted([str(stale), str(stale_dir)])
-    assert mine.exists() and other.exists()  # a live process's temporary, and another output's, stay
+    assert mine.exists()
+    assert other.exists()  # a live process's temporary, and another output's, stay
 
 
 def test_run_folders_of_dead_processes_are_removed(tmp_path, monkeypatch):
@@ -93,7 +98,9 @@ def test_run_folders_of_dead_processes_are_removed(tmp_path, monkeypatch):
     old.mkdir()
     (old / "records.bin").write_bytes(b"x")
     new = run_folder("play")
-    assert not old.exists() and os.path.isdir(new) and f"fapstream-{os.getpid()}-play-" in new
+    assert not old.exists()
+    assert os.path.isdir(new)
+    assert f"fapstream-{os.getpid()}-play-" in new
 
 
 KILL_SOLVE = """
@@ -145,7 +152,8 @@ def test_a_kill_during_the_solve_leaves_no_run_folder_behind(tmp_path, sig):
 def test_out_of_range_numbers_give_one_line_naming_the_flag(tmp_path, flag, value, expect, capsys):
     assert main([SMILE, "-o", str(tmp_path / "c.mp4"), flag, value, "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and expect in err[0], err
+    assert len(err) == 1, err
+    assert expect in err[0], err
     assert not (tmp_path / "c.mp4").exists()
 
 
@@ -166,7 +174,7 @@ def test_an_unexpected_exception_is_one_line_with_exit_code_70(tmp_path, monkeyp
     def boom(*a, **k):
         raise ZeroDivisionError("a bug\nover two lines")
 
-    monkeypatch.setattr(play_module, "prepare", boom)
+    monkeypatch.setattr(play_module, "prepare_checked", boom)
     assert main([SMILE, "-o", str(tmp_path / "c.mp4"), "-q"]) == INTERNAL_ERROR
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["fapplay: internal error: ZeroDivisionError: a bug / over two lines; run with --verbose for the "
@@ -176,7 +184,7 @@ def test_an_unexpected_exception_is_one_line_with_exit_code_70(tmp_path, monkeyp
 def test_a_png_sequence_replaces_its_whole_set_of_frames(tmp_path):
     import numpy as np
 
-    from fapstream.render.video import PngSequenceWriter
+    from fapstream.render.writers import PngSequenceWriter
 
     seq = tmp_path / "f_%04d.png"
     (tmp_path / "keep.png").write_bytes(b"x")  # not part of the sequence
@@ -190,7 +198,7 @@ def test_a_png_sequence_replaces_its_whole_set_of_frames(tmp_path):
 def test_a_killed_png_sequence_leaves_a_named_folder_the_next_run_removes(tmp_path):
     import numpy as np
 
-    from fapstream.render.video import PngSequenceWriter
+    from fapstream.render.writers import PngSequenceWriter
 
     dead = int(subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                               text=True).stdout)
@@ -221,7 +229,9 @@ def test_bank_preview_checks_its_output_before_rendering(tmp_path, capsys, monke
 def test_solver_options_are_checked_by_the_solvers_declarations(tmp_path, capsys, option, expect):
     assert main([SMILE, "-o", str(tmp_path / "c.mp4"), "--solver-option", option, "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "solver ga: " in err[0] and expect in err[0], err
+    assert len(err) == 1, err
+    assert "solver ga: " in err[0], err
+    assert expect in err[0], err
     from fapstream.pipeline.config import load_batch
 
     b = tmp_path / "b.yaml"

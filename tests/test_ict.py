@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from fapstream.errors import BankError
-from fapstream.importers import ict
 from fapstream.face.aus import split_name, target_names
 from fapstream.face.fpcheck import check_fp_map
+from fapstream.importers import ict
 from fapstream.importers.ict import load_ict_meshes, load_ict_rig
 from fapstream.mpeg4.fapu import fapu_from_points
 from fapstream.mpeg4.fdp import FP_IDS, feature_point
@@ -73,8 +73,10 @@ def test_vertex_count_and_upstream_order(rig, ict_dir):
 
 def test_every_expression_loaded_with_the_neutral_topology(rig, ict_dir):
     meshes = load_ict_meshes(ict_dir)
-    assert len(meshes.shapes) == 57 and meshes.missing == []
-    assert len(meshes.neutral.faces) == 52220 and meshes.neutral.n_polygons == ict.N_POLYGONS
+    assert len(meshes.shapes) == 57
+    assert meshes.missing == []
+    assert len(meshes.neutral.faces) == 52220
+    assert meshes.neutral.n_polygons == ict.N_POLYGONS
     # every expression is stored: under its AU, or under its own ICT name
     assert set(rig.meta["ict_shapes"]) == set(meshes.shapes)
     for shape, target in rig.meta["ict_shapes"].items():
@@ -82,7 +84,8 @@ def test_every_expression_loaded_with_the_neutral_topology(rig, ict_dir):
         if target == shape or target == ict.ict_shape_table().shape_au[shape]:
             assert np.array_equal(rig.targets[target], meshes.shapes[shape])
     for d in rig.targets.values():
-        assert d.shape == (rig.n_vertices, 3) and d.dtype == np.float32
+        assert d.shape == (rig.n_vertices, 3)
+        assert d.dtype == np.float32
 
 
 def test_expression_with_other_faces_is_refused(few_dir, tmp_path):
@@ -124,7 +127,8 @@ def test_au_targets_use_the_vocabulary_and_sides_hold_geometrically(rig):
 def test_au_mapping_table(rig):
     table = ict.ict_shape_table()
     assert len(table.shape_au) == 57
-    assert table.shape_au["jawLeft"] == "AU30_L" and table.shape_au["mouthSmile_L"] == "AU12_L"
+    assert table.shape_au["jawLeft"] == "AU30_L"
+    assert table.shape_au["mouthSmile_L"] == "AU12_L"
     assert rig.meta["ict_shapes"]["eyeLookUp_L"] == "eyeLookUp_L"
     assert rig.meta["shape_kinds"]["eyeLookUp_L"] == "gaze"
     combos = rig.meta["ict_au_combinations"]
@@ -151,7 +155,9 @@ def test_fp_map_landmark_rules(rig, ict_dir):
     import json
 
     lm = json.loads((ict_dir / "vertex_indices.json").read_text())["idx_to_landmark_verts"]
-    assert rig.fp["8.3"] == lm[54] and rig.fp["8.4"] == lm[48] and rig.fp["3.7"] == lm[45]
+    assert rig.fp["8.3"] == lm[54]
+    assert rig.fp["8.4"] == lm[48]
+    assert rig.fp["3.7"] == lm[45]
     assert rig.fp["2.1"] == lm[8]
     N = rig.neutral
     assert rig.fp["9.3"] == int(np.argmax(N[:9409, 2]))  # the front-most face vertex
@@ -179,7 +185,8 @@ def test_axes_and_units_are_mpeg4_cm(rig):
     nose, chin, top = N[rig.fp["9.3"]], N[rig.fp["2.1"]], N[rig.fp["11.4"]]
     assert nose[2] > rig.eye_centres["L"][2] + 3  # the face looks toward +z
     assert top[1] - chin[1] > 20  # y up, head about 22 cm tall: centimetres
-    assert rig.eye_centres["L"][0] > 2 and rig.eye_centres["R"][0] < -2  # README's left eyeball is at +x
+    assert rig.eye_centres["L"][0] > 2
+    assert rig.eye_centres["R"][0] < -2  # README's left eyeball is at +x
     assert rig.units == "cm"
 
 
@@ -187,10 +194,13 @@ def test_eye_centres_inside_the_eyeballs(rig):
     for side in ("L", "R"):
         c, ids = rig.eye_centres[side], rig.eye_vertices[side]
         P = rig.neutral[ids]
-        assert ids.tolist() == list(range(ids[0], ids[-1] + 1)) and len(ids) == 1570
+        assert ids.tolist() == list(range(ids[0], ids[-1] + 1))
+        assert len(ids) == 1570
         d = np.linalg.norm(P - c, axis=1)
-        assert d.min() > 1.0 and d.max() < 1.8  # a 1.2-1.7 cm shell around the centre
-        assert (P.min(0) < c).all() and (c < P.max(0)).all()
+        assert d.min() > 1.0
+        assert d.max() < 1.8  # a 1.2-1.7 cm shell around the centre
+        assert (P.min(0) < c).all()
+        assert (c < P.max(0)).all()
         sclera = rig.neutral[ict.SCLERA[side][0]:ict.SCLERA[side][1] + 1]
         r = np.linalg.norm(sclera - c, axis=1)
         assert r.std() < 0.07  # the fit is a good sphere
@@ -201,7 +211,8 @@ def test_ear_ranges_are_the_auricles(rig):
     a, b = ict.EARS["L"]
     c, d = ict.EARS["R"]
     assert b - a == d - c
-    assert (N[a:b + 1, 0] > 5.5).all() and (N[c:d + 1, 0] < -5.5).all()
+    assert (N[a:b + 1, 0] > 5.5).all()
+    assert (N[c:d + 1, 0] < -5.5).all()
     assert abs(N[a - 1, 0]) < 5.5  # the left run starts there
     # the mirror image of every left auricle vertex is a right auricle vertex
     right = N[c:d + 1]
@@ -212,7 +223,9 @@ def test_ear_ranges_are_the_auricles(rig):
 def test_pivot_inside_the_head_below_and_behind_the_ears(rig):
     p = rig.pivot
     canal = ict.ear_canal(rig.neutral, "L")
-    assert abs(p[0]) < 1e-6 and p[1] < canal[1] and p[2] < canal[2]
+    assert abs(p[0]) < 1e-6
+    assert p[1] < canal[1]
+    assert p[2] < canal[2]
     N = rig.neutral
     skin = N[:ict.GEOMETRIES["head_neck"][1] + 1]
     level = np.abs(skin[:, 1] - p[1]) < 0.5
@@ -224,8 +237,10 @@ def test_parts(rig):
     counts = rig.meta["part_triangles"]
     assert set(counts) == set(rig.part_names)
     assert all(n > 0 for n in counts.values()), counts
-    assert counts["teeth"] == 8696 and counts["mouth"] == 2 * 808 + 4164  # mouth socket + both eye sockets
-    assert 1000 < counts["lips"] < 3000 and 300 < counts["tongue"] < 2000
+    assert counts["teeth"] == 8696
+    assert counts["mouth"] == 2 * 808 + 4164  # mouth socket + both eye sockets
+    assert 1000 < counts["lips"] < 3000
+    assert 300 < counts["tongue"] < 2000
     assert counts["lashes"] == 1080  # the upper strips; the lower ones are dropped
     used = np.unique(rig.faces)
     for g in ict.EXCLUDED_GEOMETRIES:  # overlay meshes: vertices kept, triangles dropped
@@ -234,8 +249,11 @@ def test_parts(rig):
     assert len(rig.faces) == 52220 - sum(rig.meta["dropped_triangles"].values())
     vp = rig.vertex_part()
     name = lambda v: rig.part_names[vp[v]]  # noqa: E731
-    assert name(rig.fp["2.2"]) == "lips" and name(rig.fp["2.3"]) == "lips" and name(rig.fp["9.3"]) == "skin"
-    assert name(rig.fp["6.2"]) == "tongue" and name(rig.fp["9.10"]) == "teeth"
+    assert name(rig.fp["2.2"]) == "lips"
+    assert name(rig.fp["2.3"]) == "lips"
+    assert name(rig.fp["9.3"]) == "skin"
+    assert name(rig.fp["6.2"]) == "tongue"
+    assert name(rig.fp["9.10"]) == "teeth"
     assert rig.skin_vertices.tolist() == list(range(9409))
 
 
@@ -255,7 +273,9 @@ def test_archive_loose_subfolder_and_archive_path_agree(rig, ict_dir, few_dir, t
     r2 = load_ict_rig(sub, cache=False)
     gums, tongue = rig.part_names.index("gums"), rig.part_names.index("tongue")
     for r in (r1, r2):
-        assert np.array_equal(r.neutral, rig.neutral) and np.array_equal(r.faces, rig.faces) and r.fp == rig.fp
+        assert np.array_equal(r.neutral, rig.neutral)
+        assert np.array_equal(r.faces, rig.faces)
+        assert r.fp == rig.fp
         # the tongue is told from the gums by jawOpen's motion: without jawOpen it stays gums
         expect = np.where(rig.face_part == tongue, gums, rig.face_part)
         assert np.array_equal(r.face_part, expect)
@@ -270,15 +290,19 @@ def test_full_loose_folder_gives_the_identical_rig(rig, ict_dir, tmp_path):
 
 
 def _same(a, b):
-    assert np.array_equal(a.neutral, b.neutral) and np.array_equal(a.faces, b.faces)
-    assert np.array_equal(a.face_part, b.face_part) and a.part_names == b.part_names and a.fp == b.fp
+    assert np.array_equal(a.neutral, b.neutral)
+    assert np.array_equal(a.faces, b.faces)
+    assert np.array_equal(a.face_part, b.face_part)
+    assert a.part_names == b.part_names
+    assert a.fp == b.fp
     assert set(a.targets) == set(b.targets)
     for k in a.targets:
         assert np.array_equal(a.targets[k], b.targets[k]), k
     for s in ("L", "R"):
         assert np.array_equal(a.eye_vertices[s], b.eye_vertices[s])
         assert np.array_equal(a.eye_centres[s], b.eye_centres[s])
-    assert np.array_equal(a.pivot, b.pivot) and np.array_equal(a.skin_vertices, b.skin_vertices)
+    assert np.array_equal(a.pivot, b.pivot)
+    assert np.array_equal(a.skin_vertices, b.skin_vertices)
 
 
 def test_cache_is_used_and_a_corrupt_cache_is_rebuilt(few_dir, tmp_path, monkeypatch):

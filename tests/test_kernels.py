@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from fapstream.bank import blend
-from fapstream.solve import jit
-from fapstream.solve import kernels_np as npk
+from fapstream.solvers import jit
+from fapstream.solvers import kernels_np as npk
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = sorted((ROOT / "samples").glob("*.fap"))
@@ -27,7 +27,7 @@ SAMPLES = sorted((ROOT / "samples").glob("*.fap"))
 @pytest.fixture(scope="module")
 def nb():
     """The compiled kernels (compiled into, or loaded from, this run's numba cache)."""
-    from fapstream.solve import kernels
+    from fapstream.solvers import kernels
 
     kernels.compile_all()
     blend.compiled(load_only=False)
@@ -35,16 +35,14 @@ def nb():
 
 
 @pytest.fixture(scope="module")
-def bank():
-    from fapstream.bank.sources import load_bank
-
-    return load_bank("default")
+def bank(default_bank):
+    return default_bank
 
 
 def same(a, b) -> bool:
     """Bit-identical: the same shape, dtype and bytes (stricter than array_equal: -0.0 is not +0.0)."""
     if isinstance(a, tuple):
-        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
     a, b = np.asarray(a), np.asarray(b)
     if a.shape != b.shape or a.dtype != b.dtype:
         return False
@@ -58,7 +56,7 @@ def run_both(nb, name, args):
     out1 = getattr(nb, name)(*a1)
     out2 = getattr(npk, name)(*a2)
     assert same(out1, out2), f"{name}: outputs differ"
-    for i, (x, y) in enumerate(zip(a1, a2)):
+    for i, (x, y) in enumerate(zip(a1, a2, strict=True)):
         if isinstance(x, np.ndarray):
             assert same(x, y), f"{name}: argument {i} written differently"
     return out1
@@ -281,7 +279,7 @@ class Recorder:
 @pytest.mark.parametrize("name, options", [("ga", {}), ("ga", {"warm": "population"}), ("ga", {"regions": "off"}),
                                            ("ga-paper", {}), ("ga-paper", {"warm": "population"})])
 def test_kernels_agree_on_real_frames_of_the_builtin_bank(nb, bank, name, options, monkeypatch):
-    from fapstream.solve.base import make_solver
+    from fapstream.solvers.base import make_solver
 
     rec = Recorder(nb)
     monkeypatch.setattr(jit, "_chosen", {"path": "compiled", "module": rec, "why": "test"})
@@ -294,7 +292,7 @@ def test_kernels_agree_on_real_frames_of_the_builtin_bank(nb, bank, name, option
 
 
 def test_blend_agrees_on_real_solutions(nb, bank):
-    from fapstream.solve.base import make_solver
+    from fapstream.solvers.base import make_solver
 
     jit.use("compiled")
     solver = make_solver("ga", bank, seed=0)
@@ -310,7 +308,7 @@ def test_blend_agrees_on_real_solutions(nb, bank):
 @pytest.mark.parametrize("name", ["ga", "ga-paper"])
 def test_whole_solvers_identical_under_numpy_and_compiled(nb, bank, name):
     """Within one process, switching paths with jit.use: every frame's weights and diagnostics."""
-    from fapstream.solve.base import make_solver
+    from fapstream.solvers.base import make_solver
 
     targets = sample_targets(bank, limit=30)
     runs = {}
@@ -324,12 +322,12 @@ def test_whole_solvers_identical_under_numpy_and_compiled(nb, bank, name):
         jit.use("compiled")
     (a, pa), (b, pb) = runs["compiled"], runs["numpy"]
     assert any(x.weights.any() for x in a)
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         assert same(x.weights, y.weights)
         for key in ("history", "energy", "fitness"):
             if key in x.info:
                 assert same(x.info[key], y.info[key])
-    assert all(same(x, y) for x, y in zip(pa, pb))
+    assert all(same(x, y) for x, y in zip(pa, pb, strict=True))
 
 
 STREAM_SCRIPT = """
@@ -338,8 +336,8 @@ import numpy as np
 from fapstream.bank.sources import load_bank
 from fapstream.mpeg4 import read_fap
 from fapstream.mpeg4.motion import FapToMotion
-from fapstream.solve import jit
-from fapstream.solve.base import make_solver
+from fapstream.solvers import jit
+from fapstream.solvers.base import make_solver
 
 bank = load_bank("default")
 conv = FapToMotion(bank.fp_ids, bank.fapu)
@@ -377,7 +375,8 @@ def test_sample_stream_identical_under_the_env_var(nb):
     a = run_python(STREAM_SCRIPT, fap, env={"FAPSTREAM_KERNELS": "compiled"})
     b = run_python(STREAM_SCRIPT, fap, env={"FAPSTREAM_KERNELS": "numpy"})
     assert (a["path"], a["blend"], b["path"], b["blend"]) == ("compiled", "compiled", "numpy", "numpy")
-    assert a["ga"] == b["ga"] and a["ga-paper"] == b["ga-paper"]
+    assert a["ga"] == b["ga"]
+    assert a["ga-paper"] == b["ga-paper"]
     assert a["ga"][2] > 0
 
 
@@ -386,7 +385,7 @@ def test_sample_stream_identical_under_the_env_var(nb):
 
 PROBE = """
 import json, os, sys, time
-from fapstream.solve import jit
+from fapstream.solvers import jit
 path, why = jit.path(), jit.reason()
 from fapstream.bank import blend
 out = {"path": path, "why": why, "numba": "numba" in sys.modules, "blend": blend.path(),
@@ -416,7 +415,7 @@ from fapstream.bank import blend
 bank = load_bank("default")
 w = np.zeros((4, bank.K)); w[:, 3] = 0.5
 bank.positions(w, np.float32)
-from fapstream.solve import jit
+from fapstream.solvers import jit
 print(json.dumps({"blend": blend.path(), "lock": jit.background_running()}))
 """
 
@@ -458,29 +457,42 @@ def test_dispatcher_cold_numpy_then_background_compile_then_warm(tmp_path, monke
 
     # a second process meanwhile: the mirror without even importing numba (no marker), and no second compile
     again = run_python(PROBE, env=env)
-    assert again["path"] == "numpy" and again["blend"] == "numpy" and not again["numba"], again
-    assert "running" in again["why"] and again["lock"], again["why"]
+    assert again["path"] == "numpy", again
+    assert again["blend"] == "numpy", again
+    assert not again["numba"], again
+    assert "running" in again["why"], again["why"]
+    assert again["lock"], again["why"]
 
     out, _ = first.communicate(timeout=900)
     cold = json.loads(out.strip().splitlines()[-1])
-    assert cold["path"] == "numpy" and "cold" in cold["why"] and "(pid " in cold["why"], cold
-    assert cold["finished"] and cold["child"] == "reaped", cold
-    assert marker.is_file() and json.loads(marker.read_text())["numba"]  # rewritten by the compile
+    assert cold["path"] == "numpy", cold
+    assert "cold" in cold["why"], cold
+    assert "(pid " in cold["why"], cold
+    assert cold["finished"], cold
+    assert cold["child"] == "reaped", cold
+    assert marker.is_file()
+    assert json.loads(marker.read_text())["numba"]  # rewritten by the compile
     before = cache_files(cache)
-    assert any("ga_kernel" in p.name for p in before) and any("blend" in p.name for p in before)
+    assert any("ga_kernel" in p.name for p in before)
+    assert any("blend" in p.name for p in before)
 
     # warm: the compiled kernels, loaded from the cache; nothing is compiled or written
     warm = run_python(PROBE, env=env)
-    assert warm["path"] == "compiled" and warm["blend"] == "compiled" and warm["numba"], warm
+    assert warm["path"] == "compiled", warm
+    assert warm["blend"] == "compiled", warm
+    assert warm["numba"], warm
     assert not warm["lock"]
     assert cache_files(cache) == before
     assert run_python(BLEND_ONLY, env=env) == {"blend": "compiled", "lock": False}
 
     # the env var overrides: numpy never touches numba; compiled on a warm cache compiles nothing
     forced = run_python(PROBE, env={**env, "FAPSTREAM_KERNELS": "numpy"})
-    assert forced["path"] == "numpy" and not forced["numba"] and forced["blend"] == "numpy"
+    assert forced["path"] == "numpy"
+    assert not forced["numba"]
+    assert forced["blend"] == "numpy"
     forced = run_python(PROBE, env={**env, "FAPSTREAM_KERNELS": "compiled"})
-    assert forced["path"] == "compiled" and cache_files(cache) == before
+    assert forced["path"] == "compiled"
+    assert cache_files(cache) == before
 
 
 def test_background_compile_runs_at_idle_priority(tmp_path, monkeypatch):

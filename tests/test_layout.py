@@ -18,18 +18,19 @@ ALLOWED = {
     "head": {"errors", "util", "mpeg4", "face"},
     "importers": {"errors", "util", "mpeg4", "face"},
     "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render"},
-    "solve": {"errors", "util", "mpeg4", "face", "bank"},
+    "solvers": {"errors", "util", "mpeg4", "face", "bank"},
     "render": {"errors", "util"},
     "gltf": {"errors", "util", "mpeg4", "face", "bank", "render"},
-    "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solve", "render",
-                 "gltf"},
+    "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solvers", "render",
+                 "gltf", "speech"},  # speech: pipeline/speech.py plays timed phones
     "speech": {"errors", "util", "mpeg4"},
-    "live": {"errors", "util", "mpeg4", "face", "bank", "solve", "gltf", "pipeline"},
+    "live": {"errors", "util", "mpeg4", "face", "bank", "solvers", "gltf", "pipeline"},
+    "api": {"errors", "util", "mpeg4", "bank", "solvers", "render", "pipeline"},
     "testing": {"errors", "util", "imagecmp", "pipeline", "render"},
     "pytest_plugin": {"testing"},
-    "cli": {"errors", "util", "mpeg4", "bank", "solve", "render", "gltf", "pipeline", "live", "speech"},
+    "cli": {"errors", "util", "mpeg4", "bank", "solvers", "render", "gltf", "pipeline", "live", "speech"},
     "__main__": {"cli"},
-    "__init__": set(),
+    "__init__": {"util"},  # util.lazy: the public names, loaded on first use
 }
 
 
@@ -94,7 +95,8 @@ def test_no_module_imports_another_modules_private_names(path, module, package):
 def test_every_sub_package_says_what_it_holds_and_may_import():
     for init in sorted(PKG.glob("*/__init__.py")):
         doc = ast.get_docstring(ast.parse(init.read_text(encoding="utf-8"))) or ""
-        assert "May import" in doc or "may import" in doc, f"{init.parent.name}/__init__.py: no import rule in its docstring"
+        assert "May import" in doc or "may import" in doc, \
+            f"{init.parent.name}/__init__.py: no import rule in its docstring"
 
 
 def test_image_comparison_imports_nothing_of_fapstream_and_goldens_do_not_import_testing():
@@ -108,3 +110,43 @@ def test_no_module_shadows_the_standard_library():
 
     names = {p.stem for p in PKG.rglob("*.py")} | {p.name for p in PKG.iterdir() if p.is_dir()}
     assert not (names & set(sys.stdlib_module_names)), names & set(sys.stdlib_module_names)
+
+
+def _cli_flags() -> set[str]:
+    import argparse
+
+    from fapstream.cli import build_parser, play_parser
+
+    flags, parsers = set(), [build_parser(), play_parser()]
+    while parsers:
+        for action in parsers.pop()._actions:
+            flags.update(s for s in action.option_strings if s.startswith("--"))
+            if isinstance(action, argparse._SubParsersAction):
+                parsers.extend(action.choices.values())
+    return flags
+
+
+# where a flag is the subject: the option declarations (flags derive from them), and pytest's own flag
+FLAG_OWNERS = {"fapstream/pipeline/options.py", "fapstream/testing.py", "fapstream/pytest_plugin.py"}
+
+
+def test_library_strings_never_name_cli_flags():
+    """Messages of the library name options by their keys; only the CLI (and the option table) knows the flags."""
+    import re
+
+    flags = _cli_flags()
+    assert {"--export-meshes", "--weights-only", "--to", "--update"} <= flags
+    found = []
+    for path in sorted(PKG.rglob("*.py")):
+        rel = path.relative_to(PKG.parent).as_posix()
+        if rel.startswith("fapstream/cli/") or rel in FLAG_OWNERS:
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        docstrings = {id(n.body[0].value) for n in ast.walk(tree)
+                      if isinstance(n, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef))
+                      and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings:
+                found += [f"{rel}:{node.lineno}: {m}" for m in re.findall(r"--[a-z][a-z0-9-]*", node.value)
+                          if m in flags]
+    assert not found

@@ -3,7 +3,6 @@ oversized messages, tokens, vanished and slow viewers, and the file, stdin and T
 
 import asyncio
 import json
-import os
 import signal
 import socket
 import subprocess
@@ -16,14 +15,15 @@ import pytest
 
 aiohttp = pytest.importorskip("aiohttp")
 
+from live_server import running_server  # noqa: E402
+
 from fapstream.bank.sources import load_bank  # noqa: E402
 from fapstream.errors import ConfigError, FapFormatError  # noqa: E402
 from fapstream.live.server import ServeConfig  # noqa: E402
 from fapstream.mpeg4 import FrameFeed, read_fap  # noqa: E402
-from fapstream.pipeline.frames import frame_positions  # noqa: E402
 from fapstream.pipeline.options import PlayOptions  # noqa: E402
 from fapstream.pipeline.play import play  # noqa: E402
-from live_server import running_server  # noqa: E402
+from fapstream.solvers.mesh import frame_positions  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"
@@ -50,7 +50,7 @@ async def _push_and_collect(base: str, messages: list[str], expect: int, fps: fl
                 if m["type"] == "frame":
                     out.append(m)
 
-        tasks = [asyncio.create_task(collect(ws, out)) for ws, out in zip(socks, got)]
+        tasks = [asyncio.create_task(collect(ws, out)) for ws, out in zip(socks, got, strict=True)]
         async with s.ws_connect(base + "ingest") as sender:
             if header:
                 await sender.send_str(header)
@@ -80,7 +80,8 @@ def test_ingested_frames_arrive_in_order_and_make_the_players_meshes(tmp_path, c
         (hello,), (frames,) = asyncio.run(_push_and_collect(srv.url, messages, len(messages), header=header))
     assert [m["frame"] for m in frames] == list(range(len(messages)))
     assert [m["source_frame"] for m in frames] == [f.number for f in read_fap(fap).frames]
-    assert hello["type"] == "hello" and len(hello["targets"]) == len(hello["target_names"])
+    assert hello["type"] == "hello"
+    assert len(hello["targets"]) == len(hello["target_names"])
     meshes = tmp_path / "m.npz"
     # the viewer's frames are bank weights, so the server's residual step stays in the bank's span
     # (residual=auto there is bank); the player's default adds the smooth field on top
@@ -92,7 +93,8 @@ def test_ingested_frames_arrive_in_order_and_make_the_players_meshes(tmp_path, c
     worst = max(np.abs(frame_positions(bank, m["weights"], m["head"], m["eyes"], m["thrust"]) - ref[i]).max()
                 for i, m in enumerate(frames))
     assert worst <= 1e-4 * size, f"{worst / size:.2e} of the face size"
-    assert srv.result["frames"] == len(messages) and srv.result["latency_ms"]["median"] is not None
+    assert srv.result["frames"] == len(messages)
+    assert srv.result["latency_ms"]["median"] is not None
 
 
 def test_malformed_frames_get_error_replies_and_the_stream_goes_on():
@@ -107,7 +109,8 @@ def test_malformed_frames_get_error_replies_and_the_stream_goes_on():
     errors = [r for r in replies if r["type"] == "error"]
     assert len(errors) >= 3, replies
     assert all("ingest#" in e["message"] and "expected" in e["message"] for e in errors)
-    assert any("mask flags" in e["message"] for e in errors) and any("value line" in e["message"] for e in errors)
+    assert any("mask flags" in e["message"] for e in errors)
+    assert any("value line" in e["message"] for e in errors)
     assert srv.result["errors"] >= 3
 
 
@@ -120,7 +123,8 @@ def test_oversized_messages_are_refused_and_the_server_goes_on():
             sender = await s.ws_connect(base + "ingest")
             await sender.send_str("0 " * 3_000)  # text beyond max_message: refused, the sender may go on
             err = json.loads((await sender.receive(timeout=10)).data)
-            assert err["type"] == "error" and "at most 4096 bytes" in err["message"]
+            assert err["type"] == "error"
+            assert "at most 4096 bytes" in err["message"]
             await sender.send_str(header + "\n" + messages[0])
             assert json.loads((await viewer.receive(timeout=10)).data)["type"] == "frame"
             big = await s.ws_connect(base + "ingest")
@@ -168,9 +172,13 @@ def test_a_senders_audio_reaches_every_viewer_before_its_frames(tmp_path):
 
     with running_server() as srv:
         announce, data, frame = asyncio.run(go(srv.url))
-    assert announce["type"] == "audio" and announce["source_frame"] == 0 and announce["bytes"] == wav.stat().st_size
-    assert data.type == aiohttp.WSMsgType.BINARY and data.data == wav.read_bytes()
-    assert frame["type"] == "frame" and frame["source_frame"] == 0
+    assert announce["type"] == "audio"
+    assert announce["source_frame"] == 0
+    assert announce["bytes"] == wav.stat().st_size
+    assert data.type == aiohttp.WSMsgType.BINARY
+    assert data.data == wav.read_bytes()
+    assert frame["type"] == "frame"
+    assert frame["source_frame"] == 0
 
 
 def test_send_stream_plays_a_file_on_a_running_server_in_real_time(tmp_path):
@@ -181,15 +189,37 @@ def test_send_stream_plays_a_file_on_a_running_server_in_real_time(tmp_path):
         t0 = time.perf_counter()
         n = send_stream(url, str(SAMPLES / "smile.fap"))
         dt = time.perf_counter() - t0
-    assert n == 75 and dt >= 74 / 25.0 * 0.9
+    assert n == 75
+    assert dt >= 74 / 25.0 * 0.9
     assert srv.result["frames"] == 75
     with pytest.raises(Exception, match="cannot connect|refused"):
         send_stream("ws://127.0.0.1:9/ingest", str(SAMPLES / "smile.fap"))
 
 
+def test_a_missing_aiohttp_names_the_extra_when_the_server_is_used(monkeypatch):
+    from fapstream.errors import MissingDependency
+    from fapstream.live import server
+    from fapstream.util.optional import optional
+
+    monkeypatch.setitem(sys.modules, "aiohttp.web", None)  # as if aiohttp were not installed
+    message = r"^the live server needs aiohttp, which is not installed: pip install 'fapstream\[live\]'$"
+    with pytest.raises(MissingDependency, match=message):
+        server.require_aiohttp()
+    web = optional("aiohttp.web", "live", "the live server", "aiohttp")  # what the server module holds then
+    assert not web
+    with pytest.raises(MissingDependency, match=message):
+        web.Application()
+    with pytest.raises(AttributeError):  # introspection gets the usual answer, not the error
+        web.__wrapped__  # noqa: B018
+
+
 def test_a_non_local_bind_needs_a_token_and_clients_without_it_are_refused():
-    with pytest.raises(ConfigError, match="--token"):
+    with pytest.raises(ConfigError, match="^host 0.0.0.0: not a loopback address.*set the token option"):
         ServeConfig(host="0.0.0.0").check()
+    with pytest.raises(ConfigError, match=r"^max_viewers: expected a whole number in 1\.\.1024, got 0$"):
+        ServeConfig(max_viewers=0).check()
+    with pytest.raises(ConfigError, match=r"^port \(0: any free port\): expected a whole number in 0\.\.65535"):
+        ServeConfig(port=70000).check()
 
     async def go(base):
         async with aiohttp.ClientSession() as s:
@@ -268,7 +298,8 @@ def test_a_file_source_plays_at_its_rate_and_loops():
     with running_server(str(SAMPLES / "smile.fap"), loop=True) as srv:
         got, dt = asyncio.run(go(srv.url, frames + 10))
     numbers = [m["source_frame"] for m in got]
-    assert frames - 1 in numbers and numbers[-1] < numbers[-12]  # it went round again
+    assert frames - 1 in numbers
+    assert numbers[-1] < numbers[-12]  # it went round again
     assert dt >= (frames + 5) / 25.0 * 0.8  # played at 25 fps, not dumped
 
 
@@ -302,12 +333,15 @@ def test_stdin_source_plays_a_piped_file_live_and_ctrl_c_ends_cleanly(tmp_path):
         out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err
     assert len(got) >= 20  # played over its 3 s, not as one burst
-    assert "served" in err and "recorded" in err
+    assert "served" in err
+    assert "recorded" in err
     rec = read_fap(record)
-    assert rec.header.fps == 25 and [f.number for f in rec.frames] == list(range(len(rec.frames)))
+    assert rec.header.fps == 25
+    assert [f.number for f in rec.frames] == list(range(len(rec.frames)))
     assert len(rec.frames) == 75
     src = read_fap(SAMPLES / "smile.fap").frames
-    assert all(np.array_equal(a.values, b.values) and np.array_equal(a.mask, b.mask) for a, b in zip(rec.frames, src))
+    assert all(np.array_equal(a.values, b.values) and np.array_equal(a.mask, b.mask)
+               for a, b in zip(rec.frames, src, strict=True))
 
 
 def _free_port() -> int:
@@ -334,7 +368,8 @@ def test_tcp_source_takes_text_frames_and_answers_bad_lines():
                 return err, got
 
         err, got = asyncio.run(go())
-    assert err["type"] == "error" and "mask" in err["message"]
+    assert err["type"] == "error"
+    assert "mask" in err["message"]
     assert [m["source_frame"] for m in got] == [0, 1]
 
 
@@ -343,18 +378,21 @@ def test_recording_a_session_as_video_renders_what_was_played(tmp_path):
     out = tmp_path / "rec.mp4"
     with running_server(record=str(out), options=PlayOptions(size=(160, 128))) as srv:
         asyncio.run(_push_and_collect(srv.url, messages[:10], 10, header=header))
-    assert srv.result["record"] == str(out) and out.stat().st_size > 0
+    assert srv.result["record"] == str(out)
+    assert out.stat().st_size > 0
     manifest = json.loads(Path(str(out) + ".json").read_text())
     assert manifest["frames"] == 10
 
 
 def test_bad_serve_arguments_are_one_line():
     for args, expect in ((["nope.fap"], "no such .fap file"), (["tcp:99999"], "tcp:PORT"),
-                         (["--host", "0.0.0.0"], "--token"), (["--record", "/nonexistent/x.fap"], "nonexistent")):
+                         (["--host", "0.0.0.0"], "token option"), (["--record", "/nonexistent/x.fap"], "nonexistent")):
         r = subprocess.run([sys.executable, "-m", "fapstream", "serve", "--port", "0", *args], capture_output=True,
                            text=True, cwd=ROOT, timeout=120)
         lines = [ln for ln in r.stderr.strip().splitlines() if ln]
-        assert r.returncode == 2 and len(lines) == 1 and expect in lines[0], r.stderr
+        assert r.returncode == 2, r.stderr
+        assert len(lines) == 1, r.stderr
+        assert expect in lines[0], r.stderr
 
 
 # ------------------------------------------------------------------------------------ the frame feed
@@ -371,8 +409,12 @@ def test_frame_feed_takes_frames_with_or_without_a_header_and_survives_bad_lines
     assert feed.feed(mask) is None
     with pytest.raises(FapFormatError, match="value line"):
         feed.feed("3 1 2")
-    assert feed.feed(mask) is None and feed.feed(values).number == 3  # the feed goes on with the next frame
-    assert feed.feed("2.1 again 50 10") is None and feed.header.fps == 50 and feed.headers == 1
-    assert feed.feed(mask) is None and feed.feed(values).number == 3  # numbering starts anew after a header
+    assert feed.feed(mask) is None
+    assert feed.feed(values).number == 3  # the feed goes on with the next frame
+    assert feed.feed("2.1 again 50 10") is None
+    assert feed.header.fps == 50
+    assert feed.headers == 1
+    assert feed.feed(mask) is None
+    assert feed.feed(values).number == 3  # numbering starts anew after a header
     with pytest.raises(FapFormatError, match="characters"):
         feed.feed("0 " * 40_000)

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from browser import get_browser, browser_missing, iou, silhouette
+from browser import browser_missing, get_browser, iou, silhouette
 
 pytestmark = pytest.mark.slow
 
@@ -143,7 +142,7 @@ def _set_camera(page, cam) -> None:
 
 def _mesh(bank, frame: dict) -> np.ndarray:
     """The (V, 3) mesh of a frame message, as the player builds it."""
-    from fapstream.pipeline.frames import frame_positions
+    from fapstream.solvers.mesh import frame_positions
 
     return frame_positions(bank, np.asarray(frame["weights"]), np.asarray(frame["head"]), np.asarray(frame["eyes"]),
                            np.asarray(frame["thrust"]))
@@ -161,10 +160,11 @@ def _compare(ours: np.ndarray, theirs: np.ndarray, what: str, log) -> float:
 
 
 def test_viewer_follows_the_stream_and_matches_the_players_render():
+    from live_server import running_server
+
     from fapstream.bank.sources import load_bank
     from fapstream.pipeline.prepare import framing_vertices
     from fapstream.render import Renderer, RenderSettings
-    from live_server import running_server
 
     bank = load_bank("default")
     settings = RenderSettings(width=SIZE[0], height=SIZE[1], background=BG)
@@ -198,7 +198,8 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
             if pusher.error is not None:
                 raise pusher.error
             assert paused is not None, f"the page never drew frame {PAUSE_AT}: drew {seen}" + _console(log)
-            assert len(seen) >= 10 and seen == sorted(set(seen)), f"drawn frames, in order: {seen}"
+            assert len(seen) >= 10, f"drawn frames, in order: {seen}"
+            assert seen == sorted(set(seen)), f"drawn frames, in order: {seen}"
             last = pusher.latest
             assert last["frame"] == pusher.last, last["frame"]
             page.wait_for_function(f"window.fapstream.frame === {last['frame']}", timeout=10_000)
@@ -222,8 +223,9 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
 
 
 def test_token_is_passed_on_to_the_glb_and_the_socket():
-    from fapstream.live.server import ServeConfig
     from live_server import running_server
+
+    from fapstream.live.server import ServeConfig
 
     with running_server(config=ServeConfig(port=0, token="s3cret")) as srv:
         context, page, log = _open_viewer(srv.url, "token=s3cret&overlay=0")
@@ -238,8 +240,9 @@ def test_the_viewer_plays_a_senders_sound_with_its_frames(tmp_path):
     """fapplay say --to: the page decodes the announced WAV and starts it when it draws the clip's frames."""
     import wave
 
-    from fapstream.live.send import send_stream
     from live_server import running_server
+
+    from fapstream.live.send import send_stream
 
     wav = tmp_path / "tone.wav"
     t = np.arange(int(16000 * 4.0)) / 16000.0

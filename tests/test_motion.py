@@ -50,7 +50,8 @@ def test_pupil_and_tongue_roll():
 
 def test_faps_on_points_the_face_lacks_are_reported():
     conv = FapToMotion(["2.1", "9.3"], FAPU)
-    assert 31 in conv.unsupported and 3 not in conv.unsupported
+    assert 31 in conv.unsupported
+    assert 3 not in conv.unsupported
     t = conv(FapFrame.from_values(0, {3: 100, 31: 200}))
     assert t.disp.shape == (2, 3)
     assert t.disp[0, 1] < 0
@@ -67,14 +68,17 @@ def _seq():
 def test_masked_zero_policy():
     conv = FapToMotion(["2.1", "4.1"], FAPU, masked="zero")
     out = [conv(f) for f in _seq()]
-    assert out[1].disp[0, 1] == 0 and out[1].mask[0, 1]
-    assert out[2].disp[1, 1] == 0 and out[2].mask[1, 1]
+    assert out[1].disp[0, 1] == 0
+    assert out[1].mask[0, 1]
+    assert out[2].disp[1, 1] == 0
+    assert out[2].mask[1, 1]
 
 
 def test_masked_hold_policy():
     conv = FapToMotion(["2.1", "4.1"], FAPU, masked="hold")
     out = [conv(f) for f in _seq()]
-    assert out[1].disp[0, 1] == pytest.approx(-100 * FAPU.MNS0 / 1024) and out[1].mask[0, 1]
+    assert out[1].disp[0, 1] == pytest.approx(-100 * FAPU.MNS0 / 1024)
+    assert out[1].mask[0, 1]
     assert out[2].disp[1, 1] == pytest.approx(60 * FAPU.ENS0 / 1024)
     conv.reset()
     assert conv(_seq()[1]).disp[0, 1] == 0
@@ -83,7 +87,8 @@ def test_masked_hold_policy():
 def test_masked_free_policy():
     conv = FapToMotion(["2.1", "4.1"], FAPU, masked="free")
     out = [conv(f) for f in _seq()]
-    assert not out[1].mask[0, 1] and out[1].disp[0, 1] == 0
+    assert not out[1].mask[0, 1]
+    assert out[1].disp[0, 1] == 0
     assert out[1].mask[1, 1]
 
 

@@ -10,8 +10,15 @@ import pytest
 from fapstream.cli import build_parser, play_options, play_parser
 from fapstream.errors import ConfigError
 from fapstream.pipeline.config import apply_mapping
-from fapstream.pipeline.options import (OPTIONS, PIXEL_OPTIONS, RESUME_IGNORES, PlayOptions, default_yaml,
-                                        flag_names, key_table_markdown)
+from fapstream.pipeline.options import (
+    OPTIONS,
+    PIXEL_OPTIONS,
+    RESUME_IGNORES,
+    PlayOptions,
+    default_yaml,
+    flag_names,
+    key_table_markdown,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -84,10 +91,12 @@ def test_check_offers_the_pixel_options_and_batch_the_machine_settings():
     check, batch = sub.choices["check"], sub.choices["batch"]
     assert set(flag_names("check")) == set(PIXEL_OPTIONS) | {"strict"}
     assert set(flag_names("check").values()) <= _flags(check)
-    assert "--range" in _flags(check) and "--frames" in _flags(check)  # --frames there picks the frames to check
+    assert "--range" in _flags(check)
+    assert "--frames" in _flags(check)  # --frames there picks the frames to check
     assert set(flag_names("batch").values()) == {"--gl", "--workers"} <= _flags(batch)
     serve = sub.choices["serve"]  # the face and solver, and the picture of a --record video
-    assert {"bank", "solver", "solver_options", "seed", "masked", "size", "camera", "strict"} <= set(flag_names("serve"))
+    assert {"bank", "solver", "solver_options", "seed", "masked", "size", "camera", "strict"} <= \
+        set(flag_names("serve"))
     assert not {"frames", "fps", "export_meshes", "audio"} & set(flag_names("serve"))
     assert set(flag_names("serve").values()) <= _flags(serve)
 
@@ -122,3 +131,31 @@ def test_options_set_from_python_are_checked_by_the_same_parsers():
         PlayOptions(fps=float("inf")).check()
     assert PlayOptions(workers=0).check().workers is None
     assert PlayOptions(camera={"yaw": 30}).check().camera == {"yaw_deg": 30.0}
+
+
+def test_numbers_are_checked_by_one_rule_everywhere():
+    from fapstream.live.server import ServeConfig
+    from fapstream.pipeline.config import parse_tolerance
+    from fapstream.solvers.ga import GASolver
+    from fapstream.util.checks import number
+
+    assert number(3, int, 1, 64) == 3
+    assert type(number(2.0, int)) is int
+    assert number(" 8", int, 0, 255, text=True) == 8
+    assert number(0.5, float, 0.0, 1.0) == 0.5
+    assert type(number(1, float)) is float
+    for bad in (True, float("nan"), float("inf"), 2 ** 2000, "3", 2.5, 0, 65, None, [1]):
+        with pytest.raises(ConfigError, match=r"^workers: expected a whole number in 1\.\.64, got "):
+            number(bad, int, 1, 64, "workers")
+    with pytest.raises(ConfigError, match=r"^x: expected a number >= 0\.001, got -1$"):
+        number(-1, float, 0.001, None, "x")
+    # the same words wherever a number is read: play options, solver options, tolerances, server limits
+    with pytest.raises(ConfigError, match=r"^workers: expected a whole number in 1\.\.64, got 100$"):
+        PlayOptions(workers=100).check()
+    with pytest.raises(ConfigError, match=r"^solver ga: generations: expected a whole number in 1\.\.10000, got 0$"):
+        GASolver.params["generations"].parse(0, "solver ga: generations")
+    with pytest.raises(ConfigError, match=r"^tolerance pixel: expected a whole number in 0\.\.255, got '300'$"):
+        parse_tolerance("pixel=300")
+    assert parse_tolerance("pixel=8,fraction=0.002,mean=1") == {"pixel": 8, "fraction": 0.002, "mean": 1.0}
+    with pytest.raises(ConfigError, match=r"^max_senders: expected a whole number in 1\.\.64, got 65$"):
+        ServeConfig(max_senders=65).check()

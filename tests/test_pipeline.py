@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fapstream.bank.sources import load_bank
 from fapstream.errors import ConfigError, FapstreamError
 from fapstream.pipeline.frames import FAILED
 from fapstream.pipeline.options import PlayOptions
@@ -19,16 +18,18 @@ SMILE = ROOT / "samples" / "smile.fap"
 
 
 @pytest.fixture(scope="module")
-def bank():
-    return load_bank("default")
+def bank(default_bank):
+    return default_bank
 
 
 def test_prepare_checks_everything_before_work_and_solves_the_range(tmp_path, bank):
     p = prepare(SMILE, PlayOptions(size=(160, 128), frames=(5, 25)), bank=bank, output=str(tmp_path / "a.mp4"))
-    assert (p.start, p.end, p.n) == (5, 25, 20) and p.settings.size == (160, 128)
+    assert (p.start, p.end, p.n) == (5, 25, 20)
+    assert p.settings.size == (160, 128)
     whole = prepare(SMILE, PlayOptions(), bank=bank, render=False)
     a = p.source(p.solve(str(tmp_path)))
-    assert len(a) == 20 and whole.settings is None
+    assert len(a) == 20
+    assert whole.settings is None
     with pytest.raises(ConfigError, match="unknown kind .avi"):
         prepare(SMILE, PlayOptions(), bank=bank, output=str(tmp_path / "a.avi"))
 
@@ -46,7 +47,8 @@ def test_solved_frames_wait_for_the_solve_and_stop_when_it_fails(tmp_path, bank)
     t = threading.Thread(target=reader)
     t.start()
     time.sleep(0.2)
-    assert t.is_alive() and "pos" not in got  # nothing solved yet: the reader waits
+    assert t.is_alive()
+    assert "pos" not in got  # nothing solved yet: the reader waits
     p.solve_into(stream)
     t.join(10)
     assert got["at"] == 30
@@ -61,9 +63,11 @@ def test_solved_frames_wait_for_the_solve_and_stop_when_it_fails(tmp_path, bank)
 
 
 def test_outputs_are_one_table_by_extension():
-    assert isinstance(output_for("a.MP4"), RenderedOutput) and isinstance(output_for("f_%04d.png"), PngOutput)
+    assert isinstance(output_for("a.MP4"), RenderedOutput)
+    assert isinstance(output_for("f_%04d.png"), PngOutput)
     assert {".mp4", ".m4v", ".mov", ".mkv", ".gif", ".png"} <= set(OUTPUTS)
-    assert PngOutput().workers("sheet.png", 50, None) == 0 and PngOutput().workers("f_%04d.png", 50, 1) == 1
+    assert PngOutput().workers("sheet.png", 50, None) == 0
+    assert PngOutput().workers("f_%04d.png", 50, 1) == 1
     with pytest.raises(ConfigError, match="unknown kind"):
         output_for("clip.webm")
 

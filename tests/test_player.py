@@ -2,20 +2,15 @@
 rotation signs, mesh export, the encode -> play round trip, and bad inputs."""
 
 import json
-import subprocess
-import sys
 import wave
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from fapstream.cli import main
-from fapstream.bank.sources import load_bank
 from fapstream.mpeg4 import FapFrame, write_fap
 from fapstream.pipeline.play import PlayOptions, play
-from fapstream.render import probe_media, read_video_frames
-from fapstream.testing import assert_matches_golden
+from fapstream.testing import assert_matches_golden, probe_media, read_video_frames
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = sorted((ROOT / "samples").glob("*.fap"))
@@ -24,8 +19,8 @@ SMALL = (160, 128)
 
 
 @pytest.fixture(scope="module")
-def bank():
-    return load_bank("default")
+def bank(default_bank):
+    return default_bank
 
 
 def small(**kw):
@@ -54,7 +49,8 @@ def test_fps_resampling_and_frame_range(tmp_path, bank):
     out = tmp_path / "smile.mp4"
     play(sample, out, small(fps=10, frames=(5, 25)), bank=bank)
     info = probe_media(out)
-    assert info.frames == 20 and info.fps == pytest.approx(10.0)
+    assert info.frames == 20
+    assert info.fps == pytest.approx(10.0)
 
 
 def _tone(path, seconds, rate=16000):
@@ -131,15 +127,19 @@ def test_head_rotation_is_rigid_about_the_pivot(tmp_path, bank):
     d0 = np.linalg.norm(bank.neutral[skull[0]] - bank.neutral[skull[1:]], axis=1)
     d1 = np.linalg.norm(pos[skull[0]] - pos[skull[1:]], axis=1)
     assert np.allclose(d0, d1, atol=1e-4)
-    assert np.linalg.norm(pos[skull[0]] - bank.pivot) == pytest.approx(np.linalg.norm(bank.neutral[skull[0]] - bank.pivot), abs=1e-4)
+    radius = np.linalg.norm(bank.neutral[skull[0]] - bank.pivot)
+    assert np.linalg.norm(pos[skull[0]] - bank.pivot) == pytest.approx(radius, abs=1e-4)
 
 
 def test_mesh_export_npz_and_obj(tmp_path, bank):
     npz = tmp_path / "m.npz"
-    play(ROOT / "samples" / "smile.fap", None, PlayOptions(video=False, export_meshes=str(npz), frames=(0, 5)), bank=bank)
+    play(ROOT / "samples" / "smile.fap", None, PlayOptions(video=False, export_meshes=str(npz), frames=(0, 5)),
+         bank=bank)
     with np.load(npz) as z:
-        assert z["positions"].shape == (5, bank.V, 3) and z["positions"].dtype == np.float32
-        assert np.array_equal(z["faces"], bank.faces) and float(z["fps"]) == 25.0
+        assert z["positions"].shape == (5, bank.V, 3)
+        assert z["positions"].dtype == np.float32
+        assert np.array_equal(z["faces"], bank.faces)
+        assert float(z["fps"]) == 25.0
     pattern = tmp_path / "objs" / "m_%03d.obj"
     pattern.parent.mkdir()
     res = play(ROOT / "samples" / "smile.fap", tmp_path / "v.mp4",
@@ -147,14 +147,15 @@ def test_mesh_export_npz_and_obj(tmp_path, bank):
     names = sorted(p.name for p in pattern.parent.iterdir())
     assert names == ["m_000.obj", "m_001.obj", "m_002.obj"]
     v_lines = [line for line in (pattern.parent / "m_001.obj").read_text().splitlines() if line.startswith("v ")]
-    assert len(v_lines) == bank.V and res.frames == 3
+    assert len(v_lines) == bank.V
+    assert res.frames == 3
 
 
-def test_encode_then_play_reproduces_the_sequence(tmp_path, bank):
+def test_encode_then_play_reproduces_the_sequence(tmp_path, bank, fapplay):
     meshes = tmp_path / "orig.npz"
     play(ROOT / "samples" / "blink_turn.fap", None, PlayOptions(video=False, export_meshes=str(meshes)), bank=bank)
     fap = tmp_path / "enc.fap"
-    assert main(["encode", str(meshes), "--bank", "default", "-o", str(fap), "-q"]) == 0
+    assert fapplay("encode", meshes, "--bank", "default", "-o", fap, "-q").code == 0
     again = tmp_path / "again.npz"
     play(fap, None, PlayOptions(video=False, export_meshes=str(again)), bank=bank)
     with np.load(meshes) as a, np.load(again) as b:
@@ -165,12 +166,8 @@ def test_encode_then_play_reproduces_the_sequence(tmp_path, bank):
     assert err < 0.05 * motion, (err, motion)
 
 
-def _run_cli(args, cwd):
-    return subprocess.run([sys.executable, "-m", "fapstream", *args], capture_output=True, text=True, cwd=cwd)
-
-
 @pytest.mark.parametrize("case", ["missing", "corrupt", "bank", "size", "folder", "audio"])
-def test_bad_inputs_give_one_line_errors_and_no_output(tmp_path, case):
+def test_bad_inputs_give_one_line_errors_and_no_output(tmp_path, case, fapplay):
     good = str(ROOT / "samples" / "smile.fap")
     out = tmp_path / "clip.mp4"
     args = [good, "-o", str(out), "--size", "160x128"]
@@ -194,32 +191,35 @@ def test_bad_inputs_give_one_line_errors_and_no_output(tmp_path, case):
         junk.write_bytes(b"this is not audio at all" * 50)
         args += ["--audio", str(junk)]
         expect = "speech.wav"
-    r = _run_cli(args, tmp_path)
-    assert r.returncode != 0
-    lines = [line for line in r.stderr.strip().splitlines() if line]
-    assert len(lines) == 1 and lines[0].startswith("fapplay: error: "), r.stderr
+    r = fapplay(*args, cwd=tmp_path)
+    assert r.code != 0
+    lines = [line for line in r.err.strip().splitlines() if line]
+    assert len(lines) == 1, r.err
+    assert lines[0].startswith("fapplay: error: "), r.err
     assert expect in lines[0], lines[0]
     assert not out.exists()
     if out.parent.exists():
         assert not any(p.name.endswith((".mp4", ".json")) for p in out.parent.iterdir())
 
 
-def test_help_and_python_dash_m():
-    r = _run_cli(["--help"], ROOT)
-    assert r.returncode == 0
+def test_help_lists_the_play_flags_and_examples(fapplay):
+    r = fapplay("--help")
+    assert r.code == 0
     for flag in ("--bank", "--solver", "--seed", "--size", "--fps", "--frames", "--audio", "--gl", "--camera",
                  "--masked", "--workers", "--config", "--export-meshes", "--no-video", "--quiet", "examples:"):
-        assert flag in r.stdout, flag
+        assert flag in r.out, flag
 
 
-def test_cli_plays_with_a_config_file_and_flags_override(tmp_path):
+def test_cli_plays_with_a_config_file_and_flags_override(tmp_path, fapplay):
     cfg = tmp_path / "c.yaml"
     cfg.write_text("size: 320x240\nfps: 5\nsolver: nnls\nframes: '0:4'\n")
     out = tmp_path / "c.mp4"
-    assert main([str(ROOT / "samples" / "smile.fap"), "-o", str(out), "--config", str(cfg), "--size", "160x128",
-                 "-q"]) == 0
+    r = fapplay(ROOT / "samples" / "smile.fap", "-o", out, "--config", cfg, "--size", "160x128", "-q")
+    assert r.code == 0, r.err
     info = probe_media(out)
-    assert (info.width, info.height) == SMALL and info.frames == 4 and info.fps == pytest.approx(5)
+    assert (info.width, info.height) == SMALL
+    assert info.frames == 4
+    assert info.fps == pytest.approx(5)
     m = json.loads(Path(str(out) + ".json").read_text())
     assert m["solver"] == "nnls"
 

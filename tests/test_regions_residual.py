@@ -12,9 +12,8 @@ from fapstream.bank.bank import build_bank
 from fapstream.bank.layouts import kmeans, layout_data, layout_names, soft_cells
 from fapstream.errors import ConfigError
 from fapstream.mpeg4 import FapFrame, FapToMotion
-from fapstream.solve import evaluate as ev
-from fapstream.solve.base import make_solver
-from test_solvers import keybank, rig, rigbank  # noqa: F401  (the toy face's banks, module-scoped fixtures)
+from fapstream.solvers import evaluate as ev
+from fapstream.solvers.base import make_solver
 
 LAYOUTS = ("4", "6", "8", "learned")
 
@@ -27,22 +26,28 @@ def fap_targets(bank, disp, number=0):
 
 
 @pytest.mark.parametrize("name", LAYOUTS)
-def test_layout_weights_sum_to_one_and_are_deterministic(rig, keybank, name):
+def test_layout_weights_sum_to_one_and_are_deterministic(toyrig, keybank, name):
     data = layout_data(keybank, name)
     W = data.weights
-    assert W.shape == (keybank.V, len(data.names)) and W.dtype == np.float32 and data.R >= 4
-    assert np.isfinite(W).all() and W.min() >= 0.0
+    assert W.shape == (keybank.V, len(data.names))
+    assert W.dtype == np.float32
+    assert data.R >= 4
+    assert np.isfinite(W).all()
+    assert W.min() >= 0.0
     assert np.allclose(W.sum(axis=1), 1.0, atol=1e-6)
-    assert data.fit.shape == (keybank.P, data.R) and np.allclose(data.fit.sum(axis=1), 1.0, atol=1e-9)
+    assert data.fit.shape == (keybank.P, data.R)
+    assert np.allclose(data.fit.sum(axis=1), 1.0, atol=1e-9)
     assert len(set(data.names)) == data.R
-    again = layout_data(build_bank(rig, "default"), name)  # a fresh bank: nothing cached
-    assert again.names == data.names and np.array_equal(again.weights, W) and np.array_equal(again.fit, data.fit)
+    again = layout_data(build_bank(toyrig, "default"), name)  # a fresh bank: nothing cached
+    assert again.names == data.names
+    assert np.array_equal(again.weights, W)
+    assert np.array_equal(again.fit, data.fit)
     assert (W.max(axis=0) > 0.5).all()  # every region owns some vertices
 
 
 def test_layouts_are_anatomical_where_they_say(keybank):
     v = keybank.with_layout("8")
-    fp = dict(zip(v.fp_ids, v.regions[v.fp_vertex]))
+    fp = dict(zip(v.fp_ids, v.regions[v.fp_vertex], strict=True))
     top = {name: v.region_names[int(np.argmax(fp[pid]))] for name, pid in
            (("left brow", "4.3"), ("right brow", "4.4"), ("left eye", "3.1"), ("nose", "9.3"),
             ("left mouth corner", "8.3"), ("right mouth corner", "8.4"), ("chin", "2.1"), ("upper lip", "8.1"),
@@ -67,17 +72,24 @@ def test_layout_6_keeps_the_brows_apart(keybank):
 def test_soft_cells_blend_over_the_seam_and_kmeans_is_seeded():
     d = np.array([[0.0, 5.0], [1.0, 1.2], [3.0, 2.0], [np.inf, 0.0]])
     w = soft_cells(d, 1.0)
-    assert np.allclose(w.sum(axis=1), 1) and np.allclose(w[0], [1, 0]) and np.allclose(w[3], [0, 1])
-    assert 0.5 < w[1, 0] < 1.0 and 0 < w[1, 1] < 0.5  # within the seam: both, the nearer more
+    assert np.allclose(w.sum(axis=1), 1)
+    assert np.allclose(w[0], [1, 0])
+    assert np.allclose(w[3], [0, 1])
+    assert 0.5 < w[1, 0] < 1.0
+    assert 0 < w[1, 1] < 0.5  # within the seam: both, the nearer more
     x = np.random.default_rng(1).normal(size=(300, 4)) + np.repeat(np.eye(4) * 6, 75, axis=0)
     a, b = kmeans(x, 4, seed=0), kmeans(x, 4, seed=0)
-    assert np.array_equal(a, b) and len(np.unique(a)) == 4
+    assert np.array_equal(a, b)
+    assert len(np.unique(a)) == 4
 
 
 def test_with_layout_views_share_the_bank_and_blends_check_their_layout(keybank):
     v8 = keybank.with_layout("8")
-    assert v8.layout == "8" and v8.disp is keybank.disp and keybank.with_layout("8") is v8
-    assert v8.with_layout("4") is keybank and keybank.layout == "4"
+    assert v8.layout == "8"
+    assert v8.disp is keybank.disp
+    assert keybank.with_layout("8") is v8
+    assert v8.with_layout("4") is keybank
+    assert keybank.layout == "4"
     assert np.array_equal(keybank.with_layout("4").regions, keybank.regions)
     w8 = np.zeros((8, keybank.K))
     w8[:, 0] = 1.0
@@ -88,11 +100,12 @@ def test_with_layout_views_share_the_bank_and_blends_check_their_layout(keybank)
         layout_data(keybank, "16")
 
 
-@pytest.mark.parametrize("regions, R", [("4", 4), (4, 4), ("on", 4), ("auto", 6), ("6", 6), (6, 6), ("8", 8), (8, 8), ("learned", 8),
-                                               ("off", 1)])
+@pytest.mark.parametrize("regions, R", [("4", 4), (4, 4), ("on", 4), ("auto", 6), ("6", 6), (6, 6), ("8", 8), (8, 8),
+                                        ("learned", 8), ("off", 1)])
 def test_regions_option_picks_a_layout(keybank, regions, R):
     s = make_solver("ga", keybank, regions=regions)
-    assert s.R == R and s.bank.regions.shape[1] == (R if R > 1 else 4)
+    assert s.R == R
+    assert s.bank.regions.shape[1] == (R if R > 1 else 4)
     assert s.layout == ("4" if regions in ("on", 4, "off") else "6" if regions == "auto" else str(regions))
 
 
@@ -106,7 +119,8 @@ def test_regions_and_residual_options_are_checked(keybank, rigbank):
     assert make_solver("ga", keybank, regions=False).regions is False
     assert make_solver("ga", keybank).residual_step.mode == "full"  # auto: on for key expressions
     assert make_solver("ga", rigbank).residual_step is None  # auto: off for a rig's own units
-    assert make_solver("ga-paper", keybank).residual_step is None and make_solver("nnls", keybank).residual_step is None
+    assert make_solver("ga-paper", keybank).residual_step is None
+    assert make_solver("nnls", keybank).residual_step is None
     assert make_solver("ga", keybank, residual="bank").adds_field is False
 
 
@@ -116,7 +130,8 @@ def test_all_zero_frame_is_exactly_neutral(keybank, regions):
     conv = FapToMotion(keybank.fp_ids, keybank.fapu)
     s.solve(fap_targets(keybank, keybank.displacement(np.eye(keybank.K)[3])))  # a moving frame first
     sol = s.solve(conv(FapFrame.from_values(1, {})))
-    assert not sol.weights.any() and sol.coef is None
+    assert not sol.weights.any()
+    assert sol.coef is None
     assert np.array_equal(s.positions(sol), keybank.neutral)
 
 
@@ -128,7 +143,7 @@ def test_residual_is_deterministic(keybank, regions):
     for _ in range(2):
         s = make_solver("ga", keybank, seed=5, regions=regions, residual="full")
         runs.append([s.solve(f) for f in frames])
-    for a, b in zip(*runs):
+    for a, b in zip(*runs, strict=True):
         assert np.array_equal(a.weights, b.weights)
         assert (a.coef is None and b.coef is None) or np.array_equal(a.coef, b.coef)
 
@@ -146,7 +161,8 @@ def test_no_explosion_on_a_localised_rig_bank(rigbank, regions):
         t = conv(FapFrame.from_values(i, vals))
         sol = s.solve(t)
         pos = s.positions(sol)
-        assert np.isfinite(pos).all() and np.isfinite(sol.weights).all()
+        assert np.isfinite(pos).all()
+        assert np.isfinite(sol.weights).all()
         asked = np.abs(t.disp[t.mask]).max() if t.mask.any() else 0.0
         assert np.abs(pos - rigbank.neutral).max() <= 4.0 * rigbank.K * peak + 10.0 * asked
 
@@ -167,7 +183,8 @@ def test_residual_never_worse_on_a_rig_bank_and_better_on_key_expressions(rigban
             assert err <= 1.01 * blend + 1e-9, (make.__name__, mode, err, blend)
         key_blend, key_fp = _seq_error(keybank, truth, residual="off")
         key_res, res_fp = _seq_error(keybank, truth, residual="full")
-        assert key_res < key_blend and res_fp < key_fp, (make.__name__, key_res, key_blend)
+        assert key_res < key_blend, (make.__name__, key_res, key_blend)
+        assert res_fp < key_fp, (make.__name__, key_res, key_blend)
 
 
 def test_field_moves_only_what_the_bank_moves(keybank):
@@ -178,14 +195,17 @@ def test_field_moves_only_what_the_bank_moves(keybank):
     coef[keybank.fp_index("8.3"), 1] = 1.0
     f = s.field(coef)
     still = np.setdiff1d(np.arange(keybank.V), step.field_vertices())
-    assert not f[still].any() and np.abs(f).max() <= 1.0 + 1e-6 and f[:, [0, 2]].max() == 0
+    assert not f[still].any()
+    assert np.abs(f).max() <= 1.0 + 1e-6
+    assert f[:, [0, 2]].max() == 0
     near = keybank.fp_vertex[keybank.fp_index("8.3")]
-    assert near in step.field_vertices() and f[near, 1] == pytest.approx(1.0, abs=1e-5)  # the kernel is 1 at its FP
+    assert near in step.field_vertices()
+    assert f[near, 1] == pytest.approx(1.0, abs=1e-5)  # the kernel is 1 at its FP
 
 
 @pytest.mark.parametrize("regions", ("auto", "8"))
 def test_solved_records_rebuild_the_solvers_meshes(tmp_path, keybank, regions):
-    from fapstream.pipeline.frames import SolvedFrames, solve_stream
+    from fapstream.pipeline.frames import SolvedFrames, new_stream, solve_into
 
     path = tmp_path / "bank.npz"
     keybank.save(path)
@@ -196,8 +216,10 @@ def test_solved_records_rebuild_the_solvers_meshes(tmp_path, keybank, regions):
     enc = FapEncoder(keybank, rotations=False)
     frames = [enc.frame(i, keybank.neutral + d) for i, d in enumerate(truth)]
     s = make_solver("ga", keybank, regions=regions)
-    stream = solve_stream(keybank, str(path), s, frames, len(frames), str(tmp_path / "rec.bin"))
-    assert stream.with_coef and stream.layout == s.layout and stream.R == s.R
+    stream = solve_into(new_stream(keybank, str(path), s, len(frames), str(tmp_path / "rec.bin")), keybank, s, frames)
+    assert stream.with_coef
+    assert stream.layout == s.layout
+    assert stream.R == s.R
     src = SolvedFrames(stream)  # loads the bank file, as a render process does
     s.reset()
     conv = FapToMotion(keybank.fp_ids, keybank.fapu)
@@ -211,7 +233,8 @@ def test_regions_picture(keybank, tmp_path):
 
     out = tmp_path / "regions.png"
     img = regions_picture(keybank, str(out), cell=(120, 150), label_height=40)
-    assert img.shape == (190, 4 * 120, 3) and out.is_file()
+    assert img.shape == (190, 4 * 120, 3)
+    assert out.is_file()
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50  # colours, seams, shading
     assert layout_names() == list(LAYOUTS)
 
@@ -219,12 +242,15 @@ def test_regions_picture(keybank, tmp_path):
 def test_evaluation_sequences_and_floors(rigbank, keybank):
     for make in (ev.asymmetric_sequence, ev.new_expression_sequence):
         a, b = make(rigbank, keybank, 30, 2), make(rigbank, keybank, 30, 2)
-        assert a.shape == (30, rigbank.V, 3) and np.array_equal(a, b) and np.abs(a).max() > 0.1
+        assert a.shape == (30, rigbank.V, 3)
+        assert np.array_equal(a, b)
+        assert np.abs(a).max() > 0.1
         assert not a[0].any()  # every sequence starts from the neutral face
     truth = ev.new_expression_sequence(rigbank, keybank, 24, 0)
     rows = {r.name: r for r in ev.sequence_eval(keybank, truth, [v for v in ev.VARIANTS if v[0] == "ga"])}
     for name in ("oracle, 4 regions", "oracle, 8 regions", "oracle, learned regions", "oracle, 4 regions, signed"):
-        assert name in rows and np.isfinite(rows[name].rel)
+        assert name in rows
+        assert np.isfinite(rows[name].rel)
     assert rows["oracle, 4 regions, signed"].rel <= rows["oracle, 4 regions"].rel + 1e-9
 
 
@@ -270,13 +296,17 @@ def test_layouts_are_stored_in_the_bank_file(keybank, tmp_path):
     assert set(loaded.__dict__.get("_layout_data", {})) == {"6", "8", "learned"}  # built with every layout; read back
     for name in ("6", "8", "learned"):
         a, b = keybank.layout_data(name), loaded.layout_data(name)
-        assert a.names == b.names and np.array_equal(a.weights, b.weights) and np.allclose(a.fit, b.fit)
-    assert loaded.layout == "4" and np.array_equal(loaded.regions, keybank.regions)
+        assert a.names == b.names
+        assert np.array_equal(a.weights, b.weights)
+        assert np.allclose(a.fit, b.fit)
+    assert loaded.layout == "4"
+    assert np.array_equal(loaded.regions, keybank.regions)
 
 
 def test_weight_only_players_keep_the_residual_in_the_banks_span(keybank):
     s = make_solver("ga", keybank, fields=False)
-    assert s.residual_step.mode == "bank" and not s.adds_field
+    assert s.residual_step.mode == "bank"
+    assert not s.adds_field
     with pytest.raises(ConfigError, match="residual=full adds a smooth field"):
         make_solver("ga", keybank, fields=False, residual="full")
 
@@ -327,7 +357,8 @@ def test_auto_falls_back_to_the_quadrants_on_a_face_without_brow_points(keybank)
     with pytest.raises(ConfigError, match="layout 6 needs brow"):
         browless.layout_data("6")
     s = make_solver("ga", browless)
-    assert s.layout == "4" and s.R == 4
+    assert s.layout == "4"
+    assert s.R == 4
 
 
 def test_a_bank_file_with_bad_stored_layout_weights_is_refused(keybank, tmp_path):
@@ -354,17 +385,17 @@ def test_seed_check_reports_the_default_against_the_old_one_per_seed(tmp_path, c
     assert main(["eval", "--seed-check", "0,3", "--frames", "16", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     data = json.loads(out.read_text())
-    assert data["seeds"] == [0, 3] and set(data["rigs"]["fapstream-head"]) == set(ev.SEQUENCES)
+    assert data["seeds"] == [0, 3]
+    assert set(data["rigs"]["fapstream-head"]) == set(ev.SEQUENCES)
     for name, entry in data["rigs"]["fapstream-head"].items():
         ratios = [x["ratio"] for x in entry["per_seed"]]
         assert [x["seed"] for x in entry["per_seed"]] == [0, 3]
         assert all(abs(x["ratio"] - x["ga"] / x["old"]) < 1e-12 and x["jitter"] > 0 for x in entry["per_seed"])
-        assert entry["mean_ratio"] == pytest.approx(np.mean(ratios)) and entry["worst_ratio"] == max(ratios)
+        assert entry["mean_ratio"] == pytest.approx(np.mean(ratios))
+        assert entry["worst_ratio"] == max(ratios)
         assert f"fapstream-head {name:<16}" in text
     # the two seeds draw different sequences
     seq = data["rigs"]["fapstream-head"]["sequence"]["per_seed"]
     assert seq[0]["old"] != seq[1]["old"]
-    with pytest.raises(SystemExit) as e:
-        main(["eval", "--seed-check", "1,-2"])
-    assert e.value.code == 2
+    assert main(["eval", "--seed-check", "1,-2"]) == 2
     assert "--seed-check: expected comma-separated non-negative integers, got '1,-2'" in capsys.readouterr().err

@@ -7,7 +7,7 @@ import pytest
 
 from fapstream.errors import ConfigError
 from fapstream.face.rig import PART_NAMES
-from fapstream.render import CameraSettings, DEFAULT_MATERIALS, Material, RenderSettings, check_size, material_for
+from fapstream.render import DEFAULT_MATERIALS, CameraSettings, Material, RenderSettings, check_size, material_for
 from fapstream.render.camera import orbit_rotation, resolve_camera
 from fapstream.render.lights import PRESETS, light_pose
 from fapstream.testing import sphere_mesh
@@ -26,9 +26,11 @@ def test_front_view_looks_down_minus_z_with_x_to_the_right():
     _, verts = sphere_mesh(2)
     view = resolve_camera(CameraSettings(), verts, None, 4 / 3)
     np.testing.assert_allclose(view.pose[:3, :3], np.eye(3), atol=1e-12)
-    assert view.position[2] > 1 and abs(view.position[0]) < 1e-9
+    assert view.position[2] > 1
+    assert abs(view.position[0]) < 1e-9
     x, y, _ = _project(view, np.array([[1.0, 0, 0], [0, 1.0, 0]]))
-    assert x[0] > 0 and y[1] > 0  # the face's own left (+x) is on the right of the picture, +y is up
+    assert x[0] > 0
+    assert y[1] > 0  # the face's own left (+x) is on the right of the picture, +y is up
 
 
 @pytest.mark.parametrize("yaw,pitch", [(0, 0), (35, 0), (-60, 20), (90, -30), (180, 45)])
@@ -42,7 +44,8 @@ def test_auto_framing_fits_everything_snugly(yaw, pitch, aspect):
     margin = CameraSettings().margin
     assert extent <= 1 / margin + 1e-9  # everything inside, with the margin
     assert extent > 1 / margin - 0.02  # and no further away than needed
-    assert view.znear < depth.min() and depth.max() < view.zfar
+    assert view.znear < depth.min()
+    assert depth.max() < view.zfar
     np.testing.assert_allclose(view.target, (verts.min(0) + verts.max(0)) / 2)
 
 
@@ -104,8 +107,11 @@ def test_every_rig_part_has_a_plausible_opaque_material():
         assert m is DEFAULT_MATERIALS[name]
         m.check(name)
     lum = {n: sum(DEFAULT_MATERIALS[n].color) / 3 for n in PART_NAMES}
-    assert lum["mouth"] < 0.2 and lum["pupil"] < 0.1 and lum["lashes"] < 0.1  # dark parts are dark
-    assert lum["sclera"] > 0.85 and lum["teeth"] > 0.8  # light parts are light
+    assert lum["mouth"] < 0.2
+    assert lum["pupil"] < 0.1
+    assert lum["lashes"] < 0.1  # dark parts are dark
+    assert lum["sclera"] > 0.85
+    assert lum["teeth"] > 0.8  # light parts are light
     skin = DEFAULT_MATERIALS["skin"].color
     assert skin[0] > skin[1] > skin[2]  # warm
     assert material_for("earring") is DEFAULT_MATERIALS["skin"]  # unknown names render as skin
@@ -113,7 +119,8 @@ def test_every_rig_part_has_a_plausible_opaque_material():
 
 def test_material_overrides():
     m = material_for("lips", {"lips": {"color": (1, 0, 0)}})
-    assert m.color == (1.0, 0.0, 0.0) and m.roughness == DEFAULT_MATERIALS["lips"].roughness
+    assert m.color == (1.0, 0.0, 0.0)
+    assert m.roughness == DEFAULT_MATERIALS["lips"].roughness
     assert material_for("x", {"skin": Material((0.1, 0.2, 0.3))}).color == (0.1, 0.2, 0.3)
     with pytest.raises(ConfigError, match="render.materials.lips: unknown field"):
         material_for("lips", {"lips": {"colour": (1, 0, 0)}})

@@ -54,14 +54,16 @@ def test_auto_picks_a_working_platform_and_logs_it(tmp_path):
     assert platform in gl.PLATFORMS
     assert f"GL platform: {platform}" in log
     if gl.probe("egl") is None:
-        assert platform == "egl" and "(probed)" in log  # EGL first when it works
+        assert platform == "egl"
+        assert "(probed)" in log  # EGL first when it works
     assert img.shape == (96, 128, 3)
 
 
 @pytest.mark.skipif(gl.probe("osmesa") is not None, reason="OSMesa is not installed")
 def test_existing_pyopengl_platform_is_honoured_and_platforms_agree(tmp_path):
     platform, img_osmesa, log = render_in_subprocess(tmp_path, "osmesa", env={"PYOPENGL_PLATFORM": "osmesa"})
-    assert platform == "osmesa" and "PYOPENGL_PLATFORM is set" in log
+    assert platform == "osmesa"
+    assert "PYOPENGL_PLATFORM is set" in log
     if gl.probe("egl") is None:
         platform, img_egl, _ = render_in_subprocess(tmp_path, "egl", gl="egl")
         assert platform == "egl"
@@ -91,7 +93,8 @@ def test_switching_platform_in_one_process_is_a_clear_error():
         except RenderError as e:
             print(e)
     """)
-    assert "already initialised in this process" in proc.stdout and "cannot switch" in proc.stdout
+    assert "already initialised in this process" in proc.stdout
+    assert "cannot switch" in proc.stdout
 
 
 def test_no_working_platform_names_what_was_tried():
@@ -142,7 +145,8 @@ def test_unknown_platform_names_are_config_errors():
         except Exception as e:
             print(type(e).__name__, e)
     """, env={"PYOPENGL_PLATFORM": "glx"})
-    assert "RenderError" in proc.stdout and "PYOPENGL_PLATFORM='glx'" in proc.stdout
+    assert "RenderError" in proc.stdout
+    assert "PYOPENGL_PLATFORM='glx'" in proc.stdout
 
 
 @pytest.mark.skipif(gl.probe("osmesa") is not None, reason="OSMesa is not installed")
@@ -164,4 +168,5 @@ def test_osmesa_renders_do_not_leak():
             print(r.platform, rss_mb() - before)
     """, env={"PYOPENGL_PLATFORM": "osmesa"})
     platform, growth = proc.stdout.split()
-    assert platform == "osmesa" and float(growth) < 20
+    assert platform == "osmesa"
+    assert float(growth) < 20

@@ -1,4 +1,5 @@
-"""Vertex normals: smooth, unit length, oriented by the winding, for area and angle weighting."""
+"""Vertex normals (smooth, unit length, oriented by the winding, area or angle weighted, float32 for the renderer and
+float64 for the head) and the even-odd point-in-polygon test: both in fapstream.util.geometry."""
 
 import numpy as np
 import pytest
@@ -6,13 +7,15 @@ import pytest
 from fapstream.errors import ConfigError
 from fapstream.render.normals import VertexNormals
 from fapstream.testing import sphere_mesh, torus_mesh
+from fapstream.util.geometry import points_in_polygon, vertex_normals
 
 
 @pytest.mark.parametrize("weighting", ["area", "angle"])
 def test_sphere_normals_match_the_analytic_ones(weighting):
     faces, verts = sphere_mesh(3)
     n = VertexNormals(faces, len(verts), weighting)(verts)
-    assert n.shape == verts.shape and n.dtype == np.float32
+    assert n.shape == verts.shape
+    assert n.dtype == np.float32
     np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-5)
     radial = verts / np.linalg.norm(verts, axis=1, keepdims=True)
     cos = np.einsum("ij,ij->i", n, radial)
@@ -89,3 +92,27 @@ def test_bad_input_is_a_clear_error():
         VertexNormals(np.array([[0, 1, 4]]), 4)
     with pytest.raises(ConfigError, match=r"positions must be \(42, 3\)"):
         VertexNormals(faces, len(verts))(verts[:10])
+
+
+def test_float64_normals_for_geometry_match_the_renderers_to_float32_precision():
+    faces, verts = sphere_mesh(3)
+    n64 = vertex_normals(verts.astype(np.float64), faces)
+    assert n64.dtype == np.float64
+    assert vertex_normals(verts.astype(np.float32), faces).dtype == np.float32
+    np.testing.assert_allclose(n64, VertexNormals(faces, len(verts))(verts), atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(n64, axis=1), 1.0, atol=1e-12)
+    with pytest.raises(ConfigError, match="float32 or float64"):
+        VertexNormals(faces, len(verts), dtype=np.int32)
+
+
+def test_points_in_polygon_by_the_even_odd_rule():
+    # a "U": concave, with horizontal edges level with some of the points
+    poly = np.array([[0, 0], [3, 0], [3, 3], [2, 3], [2, 1], [1, 1], [1, 3], [0, 3]], float)
+    pts = np.array([[0.5, 2], [1.5, 2], [2.5, 2], [1.5, 0.5], [-1, 0.5], [4, 0.5], [-1, 3], [2.5, 1], [0.5, -1]])
+    inside = [True, False, True, True, False, False, False, True, False]
+    assert points_in_polygon(pts, poly).tolist() == inside
+    assert points_in_polygon(pts, poly[::-1]).tolist() == inside  # either orientation
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-1, 4, (500, 2))
+    in_u = ((q > 0) & (q < 3)).all(axis=1) & ~((q[:, 0] > 1) & (q[:, 0] < 2) & (q[:, 1] > 1))
+    assert np.array_equal(points_in_polygon(q, poly), in_u)

@@ -27,13 +27,16 @@ def test_sphere_renders_lit_on_the_background():
     faces, verts = sphere_mesh(3)
     with Renderer(faces, verts, settings=SMALL) as r:
         img = r.render(verts)
-        assert r.size == (128, 96) and r.platform == selected_platform()
-    assert img.shape == (96, 128, 3) and img.dtype == np.uint8
+        assert r.size == (128, 96)
+        assert r.platform == selected_platform()
+    assert img.shape == (96, 128, 3)
+    assert img.dtype == np.uint8
     for corner in (img[0, 0], img[0, -1], img[-1, 0], img[-1, -1]):
         np.testing.assert_array_equal(corner, bg_pixel(SMALL))
     mask = (img != bg_pixel(SMALL)).any(axis=2)
     ys, xs = np.nonzero(mask)
-    assert abs(xs.mean() - 63.5) < 1.5 and abs(ys.mean() - 47.5) < 1.5  # centred
+    assert abs(xs.mean() - 63.5) < 1.5
+    assert abs(ys.mean() - 47.5) < 1.5  # centred
     assert ys.max() - ys.min() > 0.8 * 96  # auto framing fills most of the height
     centre = img[48, 64].astype(int)
     assert centre[0] > centre[1] > centre[2]  # skin is warm
@@ -64,7 +67,8 @@ def test_parts_get_their_materials_and_hidden_parts_are_not_drawn():
         ball = verts[np.unique(faces[part == k])].mean(axis=0) + np.array([0.0, 0.0, 0.42])  # front pole
         centres[name] = img[pixel_of(view, ball, 192, 128)]
     lum = {k: v.sum() for k, v in centres.items()}
-    assert lum["mouth"] < lum["skin"] / 2.5 and lum["pupil"] < lum["skin"] / 4
+    assert lum["mouth"] < lum["skin"] / 2.5
+    assert lum["pupil"] < lum["skin"] / 4
     assert centres["mouth"][0] > centres["mouth"][2]  # dark red
     assert lum["sclera"] > lum["skin"]
     np.testing.assert_array_equal(centres["cornea"], bg_pixel(RenderSettings()))
@@ -102,7 +106,8 @@ def test_frame_vertices_zoom_in():
         img = r.render(verts)
         assert r.camera.target[2] > 0.8
     covered = (img != bg_pixel(SMALL)).any(axis=2)
-    assert covered[10:-10, 20:-20].all() and covered.mean() > 0.8  # the front cap fills the picture
+    assert covered[10:-10, 20:-20].all()
+    assert covered.mean() > 0.8  # the front cap fills the picture
 
 
 def test_one_renderer_per_process_and_close_is_reliable():

@@ -5,28 +5,13 @@ import numpy as np
 import pytest
 from toyface import toy_rig
 
-from fapstream.errors import ConfigError
 from fapstream.bank.bank import build_bank
+from fapstream.errors import ConfigError
 from fapstream.mpeg4 import Expression, FapFrame, FapToMotion, Viseme
-from fapstream.solve.base import make_solver
-from fapstream.solve.reference import literal_paper_ga
+from fapstream.solvers.base import make_solver
+from fapstream.solvers.reference import literal_paper_ga
 
 SOLVERS = ("ga-paper", "ga", "nnls", "rbf")
-
-
-@pytest.fixture(scope="module")
-def rig():
-    return toy_rig()
-
-
-@pytest.fixture(scope="module")
-def keybank(rig):
-    return build_bank(rig, "default")
-
-
-@pytest.fixture(scope="module")
-def rigbank(rig):
-    return build_bank(rig, "rig")
 
 
 def targets_for(bank, w, masked="zero", noise=0.0, seed=0, values=None):
@@ -68,7 +53,7 @@ def test_same_seed_bit_identical_stream(keybank, name):
     for _ in range(2):
         s = make_solver(name, keybank, seed=7)
         runs.append([s.solve(f) for f in frames])
-    for a, b in zip(*runs):
+    for a, b in zip(*runs, strict=True):
         assert np.array_equal(a.weights, b.weights)
         assert (a.disp is None and b.disp is None) or np.array_equal(a.disp, b.disp)
 
@@ -178,12 +163,14 @@ def test_high_level_faps_select_bank_entries(keybank):
         assert np.allclose(sol.weights, np.eye(keybank.K)[joy][None])
         half = s.solve(conv(FapFrame.from_values(1, {}, expression=Expression(1, 21, 6, 42, 0, 0))))
         surprise = keybank.label_index("surprise_high")
-        assert half.weights[0, joy] == pytest.approx(1 / 3) and half.weights[0, surprise] == pytest.approx(2 / 3)
+        assert half.weights[0, joy] == pytest.approx(1 / 3)
+        assert half.weights[0, surprise] == pytest.approx(2 / 3)
         v = s.solve(conv(FapFrame.from_values(2, {}, viseme=Viseme(10, 1, 42, 0))))
         aa = keybank.label_index("viseme_aa")
         assert v.weights[0, aa] == pytest.approx(2 / 3)
         # the toy rig lacks AU23/AU24, so its bank has no viseme_PP and FAP 1 value 1 selects nothing
-        assert "viseme_PP" not in keybank.labels and v.weights[0].sum() == pytest.approx(2 / 3)
+        assert "viseme_PP" not in keybank.labels
+        assert v.weights[0].sum() == pytest.approx(2 / 3)
 
 
 def test_low_level_faps_add_to_high_level(keybank):
@@ -193,7 +180,8 @@ def test_low_level_faps_add_to_high_level(keybank):
     sol = s.solve(t)
     joy = np.eye(keybank.K)[keybank.label_index("joy_high")]
     extra = sol.weights - joy[None]
-    assert extra.min() >= -1e-12 and extra.max() > 0.05  # the brow raise is added on top of joy
+    assert extra.min() >= -1e-12
+    assert extra.max() > 0.05  # the brow raise is added on top of joy
 
 
 def test_warm_start_tracks_a_changing_expression(keybank):

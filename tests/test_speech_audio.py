@@ -29,14 +29,15 @@ ARPABET = set("AA AE AH AO AW AY B CH D DH EH ER EY F G HH IH IY JH K L M N NG O
 def one_line(exc) -> str:
     """The message, checked to be a single line."""
     msg = str(exc.value)
-    assert "\n" not in msg and msg
+    assert "\n" not in msg
+    assert msg
     return msg
 
 
 def contiguous(phones, duration, tol=1e-6):
     """Phones tile [0, duration]: each starts where the last ended."""
     assert phones[0].start == pytest.approx(0.0, abs=tol)
-    for a, b in zip(phones, phones[1:]):
+    for a, b in zip(phones, phones[1:], strict=False):
         assert a.start <= a.end == pytest.approx(b.start, abs=tol)
     assert phones[-1].end == pytest.approx(duration, abs=0.011)
 
@@ -61,8 +62,11 @@ def sentence(espeak):
 @needs_espeak
 def test_synthesize_papa(espeak):
     s = espeak.synthesize("papa")
-    assert s.samples.dtype == np.int16 and s.samples.ndim == 1 and s.rate == 22050
-    assert 0.2 < s.duration < 2.0 and np.abs(s.samples).max() > 3000
+    assert s.samples.dtype == np.int16
+    assert s.samples.ndim == 1
+    assert s.rate == 22050
+    assert 0.2 < s.duration < 2.0
+    assert np.abs(s.samples).max() > 3000
     contiguous(s.phones, s.duration)
     symbols = [p.symbol for p in s.phones]
     assert all(p.alphabet == "espeak" for p in s.phones)
@@ -78,11 +82,12 @@ def test_sentence_phones_words_and_pauses(espeak):
     s = espeak.synthesize("Hello, papa. How are you?")
     contiguous(s.phones, s.duration)
     assert [w.text for w in s.words] == ["Hello", "papa", "How", "are", "you"]
-    assert all(a.end <= b.start + 1e-9 for a, b in zip(s.words, s.words[1:]))
+    assert all(a.end <= b.start + 1e-9 for a, b in zip(s.words, s.words[1:], strict=False))
     # the comma and the full stop are pauses, reported as one "_" each (espeak-ng's "_:" then "_")
     inner = [p for p in s.phones[1:-1] if p.symbol == "_"]
-    assert len(inner) >= 2 and all(p.duration > 0.05 for p in inner)
-    assert not any(a.symbol == b.symbol == "_" for a, b in zip(s.phones, s.phones[1:]))
+    assert len(inner) >= 2
+    assert all(p.duration > 0.05 for p in inner)
+    assert not any(a.symbol == b.symbol == "_" for a, b in zip(s.phones, s.phones[1:], strict=False))
     from fapstream.speech.phonemes import viseme
     assert all(0 <= viseme(p.symbol, "espeak") <= 14 for p in s.phones)
 
@@ -93,7 +98,8 @@ def test_synthesis_is_deterministic(espeak, sentence):
     again = [espeak.synthesize(SENTENCE) for _ in range(2)]
     for s in again:
         assert np.array_equal(s.samples, sentence.samples)
-        assert s.phones == sentence.phones and s.words == sentence.words
+        assert s.phones == sentence.phones
+        assert s.words == sentence.words
 
 
 @needs_espeak
@@ -103,8 +109,9 @@ def test_stops_start_at_their_closure(espeak):
     p_raw = [p for p in raw.phones if p.symbol == "p"]
     p_fixed = [p for p in fixed.phones if p.symbol == "p"]
     assert len(p_raw) == len(p_fixed) == 2
-    for a, b in zip(p_raw, p_fixed):
-        assert b.end == a.end and a.start - 0.1 <= b.start < a.start - 0.01
+    for a, b in zip(p_raw, p_fixed, strict=True):
+        assert b.end == a.end
+        assert a.start - 0.1 <= b.start < a.start - 0.01
         gap = fixed.samples[int(b.start * fixed.rate):int(a.start * fixed.rate)]
         assert np.abs(gap.astype(int)).max() <= 0.01 * 32768  # what was moved is the closure's silence
     contiguous(fixed.phones, fixed.duration)
@@ -124,14 +131,16 @@ def test_bad_voice(espeak, voice):
     msg = one_line(e)
     assert "voice" in msg
     if voice == "xx-nowhere":
-        assert "en-us" in msg and "fr" in msg  # the available voices are listed
+        assert "en-us" in msg
+        assert "fr" in msg  # the available voices are listed
 
 
 @needs_espeak
 def test_voices_and_other_voice(espeak):
     assert {"en-us", "en", "fr", "de"} <= set(espeak.voices())
     s = espeak.synthesize("bonjour", voice="fr")
-    assert s.duration > 0.2 and s.voice == "fr"
+    assert s.duration > 0.2
+    assert s.voice == "fr"
 
 
 @pytest.mark.parametrize("text, expected", [("", "empty"), ("  \n\t ", "empty"), ("\x00\x01", "empty"),
@@ -168,7 +177,8 @@ def test_write_wav_round_trip(tmp_path):
         assert (w.getnchannels(), w.getsampwidth(), w.getframerate()) == (1, 2, 8000)
         assert np.array_equal(np.frombuffer(w.readframes(w.getnframes()), "<i2"), x)
     y, rate = read_audio(path, rate=None)
-    assert rate == 8000 and np.allclose(y * 32768, x)
+    assert rate == 8000
+    assert np.allclose(y * 32768, x)
     assert [p.name for p in tmp_path.iterdir()] == ["out.wav"]  # no temporary left behind
     with pytest.raises(FapstreamError):
         write_wav(tmp_path / "bad.wav", x, 0)
@@ -214,7 +224,9 @@ def test_read_44k_stereo_24bit(tmp_path):
     path = tmp_path / "stereo24.wav"
     path.write_bytes(wav_bytes(np.round(frames).astype(np.int32), 44100, bits=24))
     x, rate = read_audio(path)
-    assert rate == 16000 and x.dtype == np.float32 and x.ndim == 1
+    assert rate == 16000
+    assert x.dtype == np.float32
+    assert x.ndim == 1
     assert len(x) == pytest.approx(16000, abs=2)
     assert peak_hz(x, rate) == pytest.approx(440, abs=2)
     assert np.sqrt(np.mean(x[1000:-1000] ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.01)
@@ -224,7 +236,8 @@ def test_read_8k_mono_16bit(tmp_path):
     path = tmp_path / "mono8k.wav"
     path.write_bytes(wav_bytes(np.round(sine(1000, 8000) * 32767).astype("<i2"), 8000))
     x, rate = read_audio(path)
-    assert rate == 16000 and len(x) == 16000
+    assert rate == 16000
+    assert len(x) == 16000
     assert peak_hz(x, rate) == pytest.approx(1000, abs=2)
     # the resampler adds nothing above the old Nyquist frequency
     spec = np.abs(np.fft.rfft(x))
@@ -247,7 +260,8 @@ def test_read_other_encodings(tmp_path, kind):
     path = tmp_path / f"{kind}.wav"
     path.write_bytes(wav_bytes(frames, 22050, tag=tag, bits=bits, extensible=ext))
     x, rate = read_audio(path, rate=None)
-    assert rate == 22050 and np.max(np.abs(x - s)) < 0.01
+    assert rate == 22050
+    assert np.max(np.abs(x - s)) < 0.01
 
 
 def test_read_truncated_data_chunk(tmp_path):
@@ -260,12 +274,63 @@ def test_read_truncated_data_chunk(tmp_path):
     assert len(x) == (32000 - 1001) // 2
 
 
+def riff(*chunks: tuple[bytes, bytes], form: bytes = b"RIFF", sizes: int | None = None) -> bytes:
+    """A RIFF file of (id, body) chunks; ``sizes`` replaces the RIFF and data sizes (0: streaming, 0xFFFFFFFF: pipe)."""
+    body = b"WAVE" + b"".join(cid + struct.pack("<I", len(b) if sizes is None or cid != b"data" else sizes) + b
+                              + b"\x00" * (len(b) & 1) for cid, b in chunks)
+    return form + struct.pack("<I", len(body) if sizes is None else sizes) + body
+
+
+def damaged_wav(samples: np.ndarray, rate: int, damage: str) -> bytes:
+    """16-bit mono ``samples`` in a WAV that scipy.io.wavfile refuses or misreads."""
+    fmt = struct.pack("<HHIIHH", 1, 1, rate, 2 * rate, 2, 16)
+    data = samples.astype("<i2").tobytes()
+    if damage in ("streaming", "pipe"):  # a writer that could not seek back to fill in the sizes
+        return riff((b"fmt ", fmt), (b"data", data), sizes=0 if damage == "streaming" else 0xFFFFFFFF)
+    if damage == "rf64":  # the 64-bit sizes in a ds64 chunk, 0xFFFFFFFF in the 32-bit ones
+        ds64 = struct.pack("<QQQI", 0, len(data), len(samples), 0)
+        return riff((b"ds64", ds64), (b"fmt ", fmt), (b"data", data), form=b"RF64", sizes=0xFFFFFFFF)
+    if damage == "padded":  # each 2-byte sample in a 4-byte frame (block align 4)
+        frames = np.stack([samples.astype("<i2"), np.full(len(samples), 0x5555, "<i2")], axis=1)
+        return riff((b"fmt ", struct.pack("<HHIIHH", 1, 1, rate, 4 * rate, 4, 16)), (b"data", frames.tobytes()))
+    assert damage == "data first"
+    return riff((b"data", data), (b"fmt ", fmt))
+
+
+@pytest.mark.parametrize("damage", ["streaming", "pipe", "rf64", "padded", "data first"])
+def test_wavs_scipy_cannot_read_as_they_are_are_read_through_a_repaired_copy(tmp_path, monkeypatch, damage):
+    s = np.round(sine(440, 16000, 0.25) * 20000).astype("<i2")
+    path = tmp_path / "damaged.wav"
+    path.write_bytes(damaged_wav(s, 16000, damage))
+    repaired = []
+    real = recognise._repaired
+    monkeypatch.setattr(recognise, "_repaired", lambda *a: repaired.append(a) or real(*a))
+    x, rate = read_audio(path, rate=None, check_level=False)
+    assert len(repaired) == 1
+    assert rate == 16000
+    np.testing.assert_array_equal(x, s.astype(np.float32) / 32768)
+
+
+def test_plain_wavs_are_read_by_scipy_as_they_are(tmp_path, monkeypatch):
+    monkeypatch.setattr(recognise, "_repaired", lambda *a: pytest.fail("a plain WAV went through the repaired copy"))
+    s = sine(300, 22050, 0.5)
+    for name, frames, kw in [("i16", np.round(s * 32767).astype("<i2"), {}),
+                             ("stereo24", np.round(np.stack([s, s], 1) * (1 << 23)).astype(np.int32), {"bits": 24}),
+                             ("f64-ext", s.astype("<f8"), {"tag": 3, "bits": 64, "extensible": True})]:
+        path = tmp_path / f"{name}.wav"
+        path.write_bytes(wav_bytes(frames, 22050, **kw))
+        x, rate = read_audio(path, rate=None)
+        assert rate == 22050
+        assert np.max(np.abs(x - s)) < 0.01, name
+
+
 def test_unreadable_audio(tmp_path):
     text = tmp_path / "notes.wav"
     text.write_text("these are not samples\n")
     with pytest.raises(FapstreamError) as e:
         read_audio(text)
-    assert "not a WAV file" in one_line(e) and "notes.wav" in str(e.value)
+    assert "not a WAV file" in one_line(e)
+    assert "notes.wav" in str(e.value)
     with pytest.raises(FapstreamError) as e:
         read_audio(tmp_path / "missing.wav")
     assert "cannot read" in one_line(e)
@@ -276,7 +341,8 @@ def test_unreadable_audio(tmp_path):
     mulaw.write_bytes(wav_bytes(np.zeros(800, np.uint8), 8000, tag=7, bits=8))
     with pytest.raises(FapstreamError) as e:
         read_audio(mulaw)
-    assert "mu-law" in one_line(e) and "PCM" in str(e.value)
+    assert "mu-law" in one_line(e)
+    assert "PCM" in str(e.value)
 
 
 def test_empty_silent_and_long_audio(tmp_path):
@@ -294,7 +360,8 @@ def test_empty_silent_and_long_audio(tmp_path):
     hiss.write_bytes(wav_bytes(np.random.default_rng(0).integers(-3, 4, 16000).astype("<i2"), 16000))
     with pytest.raises(FapstreamError) as e:
         read_audio(hiss)
-    assert "near-silent" in one_line(e) and "dBFS" in str(e.value)
+    assert "near-silent" in one_line(e)
+    assert "dBFS" in str(e.value)
     assert len(read_audio(silent, check_level=False)[0]) == 16000
     long = tmp_path / "long.wav"  # 601 s at 1 kHz, 8-bit: small on disk, refused from its header
     long.write_bytes(wav_bytes(np.full(601_000, 128, np.uint8), 1000, bits=8))
@@ -345,7 +412,8 @@ def test_align_matches_espeak_timings(sentence, sentence_wav):
     assert all(p.alphabet == "arpabet" and p.symbol in ARPABET for p in phones)
     contiguous(phones, sentence.duration)
     words = [p.symbol for p in phones if p.symbol != "SIL"]
-    assert words[:6] == ["DH", "AH", "K", "W", "IH", "K"] and words[-3:] == ["D", "AO", "G"]
+    assert words[:6] == ["DH", "AH", "K", "W", "IH", "K"]
+    assert words[-3:] == ["D", "AO", "G"]
     errors = onset_errors(sentence.phones, phones)
     assert np.mean(np.isfinite(errors)) >= 0.8
     assert np.median(errors) < 0.050
@@ -360,7 +428,9 @@ def test_align_errors(tmp_path):
     with pytest.raises(FapstreamError) as e:
         align(x, "hello qwzxv 42")
     msg = one_line(e)
-    assert "qwzxv" in msg and "42" in msg and "dictionary" in msg
+    assert "qwzxv" in msg
+    assert "42" in msg
+    assert "dictionary" in msg
     with pytest.raises(FapstreamError) as e:
         align(x, " ,. ")
     assert "transcript is empty" in one_line(e)

@@ -4,7 +4,6 @@ that close at the bilabials of the synthesised speech, a lip-synced recording, a
 import asyncio
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,11 +21,6 @@ from fapstream.speech.phonemes import viseme  # noqa: E402
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "fapstream", *map(str, args)], capture_output=True, text=True,
-                          cwd=ROOT, timeout=600)
-
-
 def _durations(mp4: Path, size=(640, 480)) -> tuple[float, float]:
     """(video seconds, audio seconds) of an MP4, by decoding both streams with imageio-ffmpeg's ffmpeg."""
     import imageio_ffmpeg
@@ -41,18 +35,19 @@ def _durations(mp4: Path, size=(640, 480)) -> tuple[float, float]:
 
 def _lip_gap(bank, npz) -> np.ndarray:
     """(F,) inner-lip gap (FP 2.2 above 2.3) of every exported frame, model units."""
-    fp = dict(zip(bank.fp_ids, bank.fp_vertex))
+    fp = dict(zip(bank.fp_ids, bank.fp_vertex, strict=True))
     with np.load(npz) as z:
         pos = z["positions"]
     return pos[:, fp["2.2"], 1] - pos[:, fp["2.3"], 1]
 
 
-def test_say_makes_an_mp4_with_sound_and_moving_closing_lips(tmp_path):
+def test_say_makes_an_mp4_with_sound_and_moving_closing_lips(tmp_path, fapplay):
     out, fap, wav = tmp_path / "hello.mp4", tmp_path / "hello.fap", tmp_path / "hello.wav"
-    r = _cli("say", "Hello, I am a talking face.", "-o", out, "--fap", fap, "--wav", wav, "-q")
-    assert r.returncode == 0, r.stderr
+    r = fapplay("say", "Hello, I am a talking face.", "-o", out, "--fap", fap, "--wav", wav, "-q")
+    assert r.code == 0, r.err
     video_s, audio_s = _durations(out)
-    assert video_s > 1.0 and abs(video_s - audio_s) <= 0.05, (video_s, audio_s)
+    assert video_s > 1.0, (video_s, audio_s)
+    assert abs(video_s - audio_s) <= 0.05, (video_s, audio_s)
     stream = read_fap(fap)
     assert stream.frames[0].viseme is not None  # FAP 1 and the lip FAPs, as the issue asks
     npz = tmp_path / "hello.npz"
@@ -72,22 +67,22 @@ def test_say_makes_an_mp4_with_sound_and_moving_closing_lips(tmp_path):
         assert gap[i] <= rest + 0.02 * mns, (p, gap[i], rest)
 
 
-def test_lipsync_with_a_transcript_and_without(tmp_path):
+def test_lipsync_with_a_transcript_and_without(tmp_path, fapplay):
     from fapstream.speech.espeak import synthesize, write_wav
 
     speech = synthesize("My mother made a pumpkin pie.")
     wav = tmp_path / "rec.wav"
     write_wav(wav, speech.samples, speech.rate)
     out = tmp_path / "aligned.fap"
-    r = _cli("lipsync", wav, "--text", "My mother made a pumpkin pie.", "-o", out, "-q")
-    assert r.returncode == 0, r.stderr
+    r = fapplay("lipsync", wav, "--text", "My mother made a pumpkin pie.", "-o", out, "-q")
+    assert r.code == 0, r.err
     aligned = read_fap(out)
     assert abs(len(aligned.frames) / 25.0 - speech.duration) < 0.5
-    r = _cli("lipsync", wav, "-o", tmp_path / "free.fap", "-q")
-    assert r.returncode == 0, r.stderr
+    r = fapplay("lipsync", wav, "-o", tmp_path / "free.fap", "-q")
+    assert r.code == 0, r.err
     mp4 = tmp_path / "aligned.mp4"
-    r = _cli("lipsync", wav, "--text", "My mother made a pumpkin pie.", "-o", mp4, "--size", "160x128", "-q")
-    assert r.returncode == 0, r.stderr
+    r = fapplay("lipsync", wav, "--text", "My mother made a pumpkin pie.", "-o", mp4, "--size", "160x128", "-q")
+    assert r.code == 0, r.err
     video_s, audio_s = _durations(mp4, (160, 128))
     assert abs(video_s - audio_s) <= 0.05
 
@@ -100,15 +95,18 @@ def test_lipsync_with_a_transcript_and_without(tmp_path):
     (["lipsync", "README.md", "-o", "x.fap"], "README.md"),
     (["lipsync", "missing.wav", "-o", "x.fap"], "missing.wav"),
 ])
-def test_bad_speech_input_is_one_line(tmp_path, args, expect):
-    r = subprocess.run([sys.executable, "-m", "fapstream", *args], capture_output=True, text=True, cwd=tmp_path,
-                       timeout=300, env={**__import__("os").environ, "PYTHONPATH": str(ROOT)})
-    lines = [ln for ln in r.stderr.strip().splitlines() if ln]
-    assert r.returncode == 2 and len(lines) == 1 and expect in lines[0], r.stderr
+def test_bad_speech_input_is_one_line(tmp_path, args, expect, fapplay):
+    if args[:2] == ["lipsync", "README.md"]:
+        (tmp_path / "README.md").write_bytes((ROOT / "README.md").read_bytes())  # a file that is no recording
+    r = fapplay(*args, cwd=tmp_path)
+    lines = [ln for ln in r.err.strip().splitlines() if ln]
+    assert r.code == 2, r.err
+    assert len(lines) == 1, r.err
+    assert expect in lines[0], r.err
     assert not (tmp_path / "x.fap").exists()
 
 
-def test_say_to_a_running_server_sends_frames_and_audio():
+def test_say_to_a_running_server_sends_frames_and_audio(fapplay):
     aiohttp = pytest.importorskip("aiohttp")
     from live_server import running_server
 
@@ -138,10 +136,32 @@ def test_say_to_a_running_server_sends_frames_and_audio():
         async def both():
             viewer = asyncio.create_task(watch(srv.url, 8.0))
             await asyncio.sleep(0.5)
-            proc = await asyncio.create_subprocess_exec(sys.executable, "-m", "fapstream", "say", "Papa made a map.",
-                                                        "--to", url, "-q", cwd=str(ROOT))
-            assert await proc.wait() == 0
+            # the sender in a thread of this process, beside the server's thread and the viewer's event loop
+            r = await asyncio.to_thread(fapplay, "say", "Papa made a map.", "--to", url, "-q")
+            assert r.code == 0, r.err
             return await viewer
 
         got = asyncio.run(both())
-    assert got["audio"] == 1 and got["binary"] == 1 and got["frames"] > 20, got
+    assert got["audio"] == 1, got
+    assert got["binary"] == 1, got
+    assert got["frames"] > 20, got
+
+
+def test_play_phones_is_the_library_under_say_and_lipsync(tmp_path):
+    """The library step both commands end in: streams written where asked, errors named by argument, not flag."""
+    from fapstream.errors import ConfigError
+    from fapstream.pipeline.speech import play_phones
+    from fapstream.speech.timing import Phone
+
+    phones = [Phone("p", 0.0, 0.1), Phone("a", 0.1, 0.3), Phone("_", 0.3, 0.5)]
+    done = play_phones(phones, None, tmp_path / "a.fap", fap=tmp_path / "b.fap")
+    assert done.fap == str(tmp_path / "b.fap")
+    assert done.play is None
+    assert done.phones == 3
+    assert (tmp_path / "a.fap").read_bytes() == (tmp_path / "b.fap").read_bytes()
+    kept = play_phones(phones, None, workdir=tmp_path)
+    assert kept.fap == str(tmp_path / "speech.fap")
+    assert read_fap(kept.fap).frames
+    with pytest.raises(ConfigError, match=r"^intensity: expected 0\.\.2, got 3$"):
+        play_phones(phones, None, tmp_path / "c.fap", intensity=3)
+    assert not (tmp_path / "c.fap").exists()

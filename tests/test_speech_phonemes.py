@@ -54,7 +54,8 @@ def test_the_table_is_the_standards_fifteen_visemes():
     assert len(phonemes.VISEME_TABLE) == phonemes.N_VISEMES == 15
     expected = ["", "p b m", "f v", "T D", "t d", "k g", "tS dZ S", "s z", "n l", "r", "A:", "e", "I", "Q", "U"]
     assert [phonemes.VISEME_TABLE[i][1] for i in range(15)] == expected == list(VISEME_PHONEMES)
-    assert phonemes.VISEME_TABLE[0][0] == "sil" and phonemes.VISEME_TABLE[1][0] == "PP"
+    assert phonemes.VISEME_TABLE[0][0] == "sil"
+    assert phonemes.VISEME_TABLE[1][0] == "PP"
 
 
 # the standard's SAMPA phonemes of each row in both alphabets (espeak writes SAMPA Q, the lot vowel, as 0)
@@ -89,18 +90,32 @@ def test_arpabet_has_every_cmu_phone_and_silences():
     for p in cmu:
         assert 0 <= viseme(p, "arpabet") <= 14
     for s in ("SIL", "SP", "sil", "sp"):
-        assert viseme(s, "arpabet") == 0 and phonemes.is_silence(s, "arpabet")
+        assert viseme(s, "arpabet") == 0
+        assert phonemes.is_silence(s, "arpabet")
 
 
 def test_espeak_silences_and_documented_choices():
     for s in ("_", "_:", "_!", "_|", "||"):
-        assert viseme(s) == 0 and phonemes.is_silence(s)
-    assert viseme("h") == 0 and phonemes.is_transparent("h") and phonemes.is_transparent("HH", "arpabet")
-    assert viseme("w") == 14 and viseme("j") == 12 and viseme("@") == 11 and viseme("N") == 5
-    assert viseme("aI") == 10 and phonemes.glide("aI") == 12 and viseme("oU") == 13 and phonemes.glide("oU") == 14
-    assert viseme("OY", "arpabet") == 13 and phonemes.glide("OY", "arpabet") == 12
-    assert viseme("'A:") == viseme("A:") == 10 and viseme("e:") == 11
-    assert phonemes.is_reduced("@") and phonemes.is_reduced("AH0", "arpabet") and not phonemes.is_reduced("'A:")
+        assert viseme(s) == 0
+        assert phonemes.is_silence(s)
+    assert viseme("h") == 0
+    assert phonemes.is_transparent("h")
+    assert phonemes.is_transparent("HH", "arpabet")
+    assert viseme("w") == 14
+    assert viseme("j") == 12
+    assert viseme("@") == 11
+    assert viseme("N") == 5
+    assert viseme("aI") == 10
+    assert phonemes.glide("aI") == 12
+    assert viseme("oU") == 13
+    assert phonemes.glide("oU") == 14
+    assert viseme("OY", "arpabet") == 13
+    assert phonemes.glide("OY", "arpabet") == 12
+    assert viseme("'A:") == viseme("A:") == 10
+    assert viseme("e:") == 11
+    assert phonemes.is_reduced("@")
+    assert phonemes.is_reduced("AH0", "arpabet")
+    assert not phonemes.is_reduced("'A:")
 
 
 @pytest.mark.parametrize("symbol, alphabet", [("xyz", "espeak"), ("QQ", "arpabet"), ("", "espeak"), (":", "espeak"),
@@ -163,7 +178,8 @@ def _english_phonemes(phontab: bytes) -> set[str]:
                     merged[code] = (sym, kind)
         out |= {s for s, kind in merged.values()
                 if kind not in (_STRESS_TYPE, _VIRTUAL_TYPE) and s not in _CONTROL_MNEMONICS}
-    assert "en" in names and "en-us" in names
+    assert "en" in names
+    assert "en-us" in names
     return out
 
 
@@ -171,7 +187,8 @@ def test_every_english_phoneme_of_espeak_ng_maps():
     loader = _espeak_loader()
     with open(os.path.join(loader.get_data_path(), "phontab"), "rb") as fh:
         english = _english_phonemes(fh.read())
-    assert {"p", "A:", "oU", "aI", "t#", "@L", "3:", "_:"} <= english and len(english) > 120
+    assert {"p", "A:", "oU", "aI", "t#", "@L", "3:", "_:"} <= english
+    assert len(english) > 120
     missing = sorted(s for s in english if s not in ESPEAK)
     assert not missing, f"espeak-ng English phonemes without a viseme: {missing}"
 
@@ -227,18 +244,25 @@ def _resolves(symbol):
 
 
 def test_targets_follow_the_fap_table():
-    assert co.FAP_NUMBERS == tuple(sorted(co.FAP_NUMBERS)) and 3 in co.FAP_NUMBERS and 52 in co.FAP_NUMBERS
-    for name, faps in co.PARAMETERS:
+    assert co.FAP_NUMBERS == tuple(sorted(co.FAP_NUMBERS))
+    assert 3 in co.FAP_NUMBERS
+    assert 52 in co.FAP_NUMBERS
+    for _name, faps in co.PARAMETERS:
         for n in faps:  # every FAP a parameter drives is a linear FAP of group 2 (jaw, lips) or 8 (outer lips)
-            assert fap(n).kind == "linear" and fap(n).group in (2, 8)
+            assert fap(n).kind == "linear"
+            assert fap(n).group in (2, 8)
     a, u, i, pp = (co.TARGETS[v] for v in (10, 14, 12, 1))
     col = co.PARAM_INDEX
     assert a[col["open_jaw"]] > 0, "open_jaw: + is down (the jaw opens)"
-    assert a[col["raise_b_midlip"]] < 0 and a[col["raise_b_midlip_o"]] < 0, "raise_b_*: + is up, the lower lip drops"
+    assert a[col["raise_b_midlip"]] < 0, "raise_b_*: + is up, the lower lip drops"
+    assert a[col["raise_b_midlip_o"]] < 0, "raise_b_*: + is up, the lower lip drops"
     assert u[col["stretch_cornerlip"]] < 0 < i[col["stretch_cornerlip"]], "stretch: + outward; U rounds, I spreads"
-    assert u[col["push_t_lip"]] > 0 and u[col["push_b_lip"]] > 0, "push: + forward; U protrudes"
+    assert u[col["push_t_lip"]] > 0, "push: + forward; U protrudes"
+    assert u[col["push_b_lip"]] > 0, "push: + forward; U protrudes"
     # p b m: jaw closed, each lip moves toward the other (upper lip down, lower lip up)
-    assert pp[col["open_jaw"]] == 0 and pp[col["lower_t_midlip"]] > 0 and pp[col["raise_b_midlip"]] > 0
+    assert pp[col["open_jaw"]] == 0
+    assert pp[col["lower_t_midlip"]] > 0
+    assert pp[col["raise_b_midlip"]] > 0
     assert not co.TARGETS[0].any()
 
 
@@ -263,10 +287,11 @@ def test_bilabials_close_the_lips_at_their_nearest_frame(rate, intensity):
         target = closure[list(co.FAP_PARAM)][HELD]
         # every closure FAP within 6 % of the open vowel's excursion of its closure target
         tol = 0.06 * np.abs(open_a[list(co.FAP_PARAM)][HELD] - target) + 3
-        assert np.all(np.abs(row - target) <= tol), (p, dict(zip(np.array(co.FAP_NUMBERS)[HELD], row)))
+        assert np.all(np.abs(row - target) <= tol), (p, dict(zip(np.array(co.FAP_NUMBERS)[HELD], row, strict=True)))
         assert v[i, JAW] <= 0.06 * open_a[0] + 3
         # the lips meet: the upper lip has come down at least as far as the lower lip has dropped
-        assert v[i, T_MID] + v[i, B_MID] >= -5 and v[i, T_MID_O] + v[i, B_MID_O] >= -5
+        assert v[i, T_MID] + v[i, B_MID] >= -5
+        assert v[i, T_MID_O] + v[i, B_MID_O] >= -5
 
 
 @pytest.mark.parametrize("rate", ["fast", "normal"])
@@ -292,7 +317,7 @@ def test_no_jump_between_frames(d):
     targets = np.array([co.TARGETS[k][list(co.FAP_PARAM)] for k in range(15)])
     span = targets.max(axis=0) - targets.min(axis=0)  # (F,) each FAP's range over the visemes
     steps = np.abs(np.diff(v, axis=0)).max(axis=0)
-    assert np.all(steps <= 0.7 * span), dict(zip(co.FAP_NUMBERS, steps / span))
+    assert np.all(steps <= 0.7 * span), dict(zip(co.FAP_NUMBERS, steps / span, strict=True))
     assert np.ptp(v[:, co.FAP_NUMBERS.index(3)]) > 200  # it does move
 
 
@@ -304,7 +329,8 @@ def test_values_are_continuous_in_time():
     fine = co.articulate(ph, np.arange(0.0, end, 1e-4)).params
     step_c = np.abs(np.diff(coarse, axis=0)).max()
     step_f = np.abs(np.diff(fine, axis=0)).max()
-    assert step_c < 30 and step_f < 0.15 * step_c, (step_c, step_f)
+    assert step_c < 30, (step_c, step_f)
+    assert step_f < 0.15 * step_c, (step_c, step_f)
 
 
 def test_long_silence_is_exact_rest_and_eased_into_and_out_of():
@@ -318,11 +344,14 @@ def test_long_silence_is_exact_rest_and_eased_into_and_out_of():
     i0, i1 = int(math.ceil(sil.start * FPS)), int(sil.end * FPS)
     # out of the last vowel: down to rest over several frames, each step a fraction of the way
     out = jaw[i0 - 1:mid]
-    assert np.all(np.diff(out) <= 0) and out[0] > 300
-    assert np.abs(np.diff(out)).max() < 0.5 * out[0] and np.count_nonzero(out > 5) >= 3
+    assert np.all(np.diff(out) <= 0)
+    assert out[0] > 300
+    assert np.abs(np.diff(out)).max() < 0.5 * out[0]
+    assert np.count_nonzero(out > 5) >= 3
     # and back in before the next word: the mouth is still shut at the next /m/ (it is a bilabial), opens after
     back = jaw[mid:i1 + 1]
-    assert np.all(np.diff(back) >= 0) and back[-1] < 60
+    assert np.all(np.diff(back) >= 0)
+    assert back[-1] < 60
 
 
 def test_silence_symbols_of_both_alphabets_rest_the_face():
@@ -366,7 +395,8 @@ def test_diphthongs_glide_to_their_second_element():
     assert [(s.viseme, s.kind) for s in segs if s.kind != "pause"] == [(10, "vowel"), (12, "glide")]
     frames = phones_to_frames(ph, FPS, visemes=True)
     sel = [f.viseme.select1 for f in frames[14:23]]  # the phone runs over frames 12.5-22.5
-    assert sel[0] == 10 and sel[-1] == 12
+    assert sel[0] == 10
+    assert sel[-1] == 12
 
 
 # -- the stream -------------------------------------------------------------------------------------------------
@@ -385,20 +415,26 @@ def test_frames_line_up_with_audio_time_and_are_neutral_at_both_ends():
     ph = timed([("_", 0.6), ("A:", 0.2), ("_", 0.6), ("p", 0.1), ("A:", 0.2)], start=0.0)
     frames = phones_to_frames(ph, FPS)
     v = values(frames)[:, COLS]
-    assert not v[0].any() and not v[-1].any()
+    assert not v[0].any()
+    assert not v[-1].any()
     # frame i is audio time i / fps: the first vowel's widest frame is at its centre (0.7 s = frame 17.5)
     first = v[:30, 0]
     assert int(np.argmax(first)) in (17, 18)
     # speech from audio time 0 still starts from rest and eases in over start_pad
     early = values(phones_to_frames(timed([("A:", 0.3)], start=0.0), FPS, start_pad=0.2))[:, 2]
-    assert early[0] == 0 and 0 < early[2] < early[4] and early[6] > 300
+    assert early[0] == 0
+    assert 0 < early[2] < early[4]
+    assert early[6] > 300
 
 
 def test_every_frame_sends_the_same_fap_set():
     for visemes in (True, False):
         for f in phones_to_frames(timed(word("m A: m A:")), FPS, visemes=visemes):
-            assert (f.viseme is not None) == visemes and f.expression is None and f.mask[0] == visemes
-            assert sorted(np.flatnonzero(f.mask[2:]) + 3) == list(co.FAP_NUMBERS) and not f.mask[1]
+            assert (f.viseme is not None) == visemes
+            assert f.expression is None
+            assert f.mask[0] == visemes
+            assert sorted(np.flatnonzero(f.mask[2:]) + 3) == list(co.FAP_NUMBERS)
+            assert not f.mask[1]
         assert np.all(f.values == np.round(f.values))
 
 
@@ -406,12 +442,14 @@ def test_fap1_visemes():
     ph = timed(word("p A: p A:") + [("_", 1.2)] + word("s u:"))
     frames = phones_to_frames(ph, FPS, visemes=True)
     assert all(f.mask[0] and f.viseme is not None for f in frames)
-    assert frames[0].viseme.select1 == 0 and frames[-1].viseme.select1 == 0
+    assert frames[0].viseme.select1 == 0
+    assert frames[-1].viseme.select1 == 0
     for p in ph:
         i = int(round(0.5 * (p.start + p.end) * FPS))
         vis = frames[i].viseme
         if p.symbol == "p":
-            assert vis.select1 == 1 and vis.blend >= 60
+            assert vis.select1 == 1
+            assert vis.blend >= 60
         elif p.symbol == "A:":
             assert vis.select1 == 10
         elif p.symbol == "u:":
@@ -440,7 +478,7 @@ def test_bad_arguments():
 def test_deterministic():
     ph = _mixed(0.08)
     a, b = phones_to_frames(ph, FPS, visemes=True), phones_to_frames(ph, FPS, visemes=True)
-    assert all(np.array_equal(x.values, y.values) and x.viseme == y.viseme for x, y in zip(a, b))
+    assert all(np.array_equal(x.values, y.values) and x.viseme == y.viseme for x, y in zip(a, b, strict=True))
 
 
 @pytest.mark.parametrize("visemes", [False, True])
@@ -450,10 +488,14 @@ def test_round_trip_through_the_fap_file(tmp_path, visemes):
     n = write_phones_fap(path, ph, FPS, visemes=visemes, name="hello world")
     frames = phones_to_frames(ph, FPS, visemes=visemes)
     back = read_fap(path, strict=True)
-    assert n == len(frames) == len(back.frames) == back.header.nframes and back.warnings == []
-    assert back.fps == FPS and back.header.name == "hello world"
-    for a, b in zip(frames, back.frames):
-        assert a.number == b.number and np.array_equal(a.mask, b.mask) and np.array_equal(a.values, b.values)
+    assert n == len(frames) == len(back.frames) == back.header.nframes
+    assert back.warnings == []
+    assert back.fps == FPS
+    assert back.header.name == "hello world"
+    for a, b in zip(frames, back.frames, strict=True):
+        assert a.number == b.number
+        assert np.array_equal(a.mask, b.mask)
+        assert np.array_equal(a.values, b.values)
         assert a.viseme == b.viseme
     assert [p.name for p in tmp_path.iterdir()] == ["hello.fap"]  # written atomically: no temporary left
 
@@ -464,7 +506,8 @@ def test_arpabet_phones_close_the_lips_too():
     for p in ph:
         if p.symbol == "P":
             i = int(round(0.5 * (p.start + p.end) * FPS))
-            assert v[i, JAW] <= 20 and v[i, T_MID] + v[i, B_MID] >= -5
+            assert v[i, JAW] <= 20
+            assert v[i, T_MID] + v[i, B_MID] >= -5
 
 
 # -- on the built-in head ---------------------------------------------------------------------------------------
@@ -500,7 +543,8 @@ def test_lips_visibly_close_on_the_built_in_head(tmp_path, head_bank, rate):
     play(str(fap_path), None, PlayOptions(video=False, export_meshes=str(npz)))
     outer, inner, rest_outer, rest_inner = _lip_gaps(head_bank, npz)
     mns = head_bank.fapu.MNS0  # model units: the mouth-nose separation
-    assert abs(outer[0] - rest_outer) < 1e-4 and abs(outer[-1] - rest_outer) < 1e-4
+    assert abs(outer[0] - rest_outer) < 1e-4
+    assert abs(outer[-1] - rest_outer) < 1e-4
     for p in ph:
         i = int(round(0.5 * (p.start + p.end) * FPS))
         if viseme(p.symbol) == 1:

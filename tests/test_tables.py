@@ -21,9 +21,11 @@ def test_fap_table_shape():
             assert np.isclose(np.linalg.norm(f.direction), 1.0)
             assert tuple(f.direction) == WORD_TO_VECTOR[f.motion]
         if f.kind == ROTATION:
-            assert f.axis is not None and f.unit == "AU"
+            assert f.axis is not None
+            assert f.unit == "AU"
         if f.kind == LINEAR:
-            assert f.fp and f.direction is not None
+            assert f.fp
+            assert f.direction is not None
 
 
 def test_lookup_by_name_and_alias():
@@ -78,9 +80,13 @@ def test_fdp_points():
         sizes[p.group] = sizes.get(p.group, 0) + 1
     assert sizes == {2: 14, 3: 14, 4: 6, 5: 4, 6: 4, 7: 1, 8: 10, 9: 15, 10: 10, 11: 6}
     assert feature_point("9.3").description == "tip of the nose"
-    assert feature_point("2.6").side == "L" and feature_point("2.7").side == "R"
-    assert mirror("3.7") == "3.12" and mirror("2.6") == "2.7" and mirror("9.3") == "9.3"
-    assert "9.8" not in SURFACE_FPS and "2.1" in SURFACE_FPS
+    assert feature_point("2.6").side == "L"
+    assert feature_point("2.7").side == "R"
+    assert mirror("3.7") == "3.12"
+    assert mirror("2.6") == "2.7"
+    assert mirror("9.3") == "9.3"
+    assert "9.8" not in SURFACE_FPS
+    assert "2.1" in SURFACE_FPS
     with pytest.raises(KeyError, match="as text"):
         feature_point(2.1)
 

@@ -12,13 +12,19 @@ import numpy as np
 import pytest
 
 from fapstream.errors import ConfigError, RenderError
-from fapstream.render import (ArraySource, Renderer, RenderSettings, open_writer, probe_media, read_video_frames,
-                              render_clip, resolve_workers)
-from fapstream.render import video
-from fapstream.render import clip
+from fapstream.render import (
+    ArraySource,
+    Renderer,
+    RenderSettings,
+    clip,
+    ffmpeg,
+    open_writer,
+    render_clip,
+    resolve_workers,
+)
 from fapstream.render.clip import split_range
-from fapstream.render.video import ffmpeg_exe
-from fapstream.testing import WobbleSource, load_png, sphere_mesh
+from fapstream.render.ffmpeg import ffmpeg_exe
+from fapstream.testing import WobbleSource, load_png, probe_media, read_video_frames, sphere_mesh
 
 SETTINGS = RenderSettings(width=128, height=96)
 FPS = 25
@@ -64,10 +70,12 @@ def test_png_gif_and_mp4_of_a_deforming_mesh(tmp_path, mesh):
     assert np.abs(gif.astype(int) - expected).mean() < 4  # 256 colours per frame, dithered
 
     result = render_clip(src, faces, verts, settings=SETTINGS, output=tmp_path / "clip.mp4", fps=FPS)
-    assert result.frames == 12 and result.workers == 1
+    assert result.frames == 12
+    assert result.workers == 1
     info = probe_media(tmp_path / "clip.mp4")
     assert (info.frames, info.fps, info.width, info.height) == (12, FPS, 128, 96)
-    assert (info.codec, info.pix_fmt) == ("h264", "yuv420p") and info.audio_duration is None
+    assert (info.codec, info.pix_fmt) == ("h264", "yuv420p")
+    assert info.audio_duration is None
     decoded = read_video_frames(tmp_path / "clip.mp4")
     assert np.abs(decoded.astype(int) - expected).mean() < 3  # crf 18 is visually lossless
 
@@ -84,7 +92,8 @@ def test_audio_is_fitted_to_the_video(tmp_path, mesh, audio_seconds):
     out = tmp_path / "talk.mp4"
     render_clip(WobbleSource(verts, 20), faces, verts, settings=SETTINGS, output=out, fps=FPS, audio=wav)
     info = probe_media(out)
-    assert info.frames == 20 and info.video_duration == pytest.approx(0.8)
+    assert info.frames == 20
+    assert info.video_duration == pytest.approx(0.8)
     assert abs(info.audio_duration - info.video_duration) < 1 / FPS
     assert leftovers(tmp_path) == []
 
@@ -94,7 +103,8 @@ def test_fractional_frame_rate(tmp_path):
         for i in range(10):
             w.append(np.full((48, 64, 3), 20 * i, np.uint8))
     info = probe_media(tmp_path / "ntsc.mp4")
-    assert info.frames == 10 and info.fps == Fraction(2997, 100)
+    assert info.frames == 10
+    assert info.fps == Fraction(2997, 100)
 
 
 def test_bad_audio_fails_before_rendering(tmp_path, mesh):
@@ -105,13 +115,14 @@ def test_bad_audio_fails_before_rendering(tmp_path, mesh):
         with pytest.raises(RenderError, match=match):
             render_clip(WobbleSource(verts, 5), faces, verts, settings=SETTINGS, output=tmp_path / "a.mp4",
                         fps=FPS, audio=audio, progress=seen.append)
-    assert seen == [] and not (tmp_path / "a.mp4").exists()
+    assert seen == []
+    assert not (tmp_path / "a.mp4").exists()
     with pytest.raises(ConfigError, match="audio needs a video output"):
         open_writer(tmp_path / "a.gif", FPS, (64, 48), audio=tmp_path / "noise.wav")
 
 
 def test_missing_codec_is_reported_at_start(tmp_path, monkeypatch):
-    monkeypatch.setattr(video, "_encoders", lambda exe: frozenset({"gif", "png"}))
+    monkeypatch.setattr(ffmpeg, "_encoders", lambda exe: frozenset({"gif", "png"}))
     with pytest.raises(RenderError, match="has no libx264 encoder"):
         open_writer(tmp_path / "x.mp4", FPS, (64, 48))
     assert os.listdir(tmp_path) == []
@@ -197,7 +208,8 @@ def test_parallel_render_is_frame_for_frame_identical(tmp_path, mesh, monkeypatc
     par = render_clip(src, faces, verts, settings=SETTINGS, output=tmp_path / "par.mp4", fps=FPS, crf=0,
                       workers=2, progress=seen.append)
     assert (serial.workers, par.workers) == (1, 2)
-    assert seen[-1] == 30 and seen == sorted(seen)
+    assert seen[-1] == 30
+    assert seen == sorted(seen)
     info = probe_media(tmp_path / "par.mp4")
     assert (info.frames, info.fps, info.width, info.height, info.pix_fmt) == (30, FPS, 128, 96, "yuv420p")
     a = read_video_frames(tmp_path / "serial.mp4")
@@ -219,7 +231,8 @@ def test_parallel_render_with_audio(tmp_path, mesh):
     render_clip(WobbleSource(verts, 30), faces, verts, settings=SETTINGS, output=tmp_path / "p.mp4", fps=FPS,
                 workers=2, audio=wav)
     info = probe_media(tmp_path / "p.mp4")
-    assert info.frames == 30 and abs(info.audio_duration - 1.2) < 1 / FPS
+    assert info.frames == 30
+    assert abs(info.audio_duration - 1.2) < 1 / FPS
 
 
 def test_a_failing_worker_is_reported_and_leaves_nothing(tmp_path, mesh):

@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..util.atomic import atomic_path
 from ..errors import BankError, ConfigError
+from ..face.rig import Rig
 from ..mpeg4.fapu import Fapu, fapu_from_points
+from ..util.atomic import atomic_path
 from .recipes import RIG, Recipes, check_resolvable, load_recipes, resolve
 from .regions import REGION_NAMES, region_weights
-from ..face.rig import Rig
 
 FORMAT = "fapstream-bank"
 FORMAT_VERSION = 1
@@ -131,7 +131,7 @@ class Bank:
         if cached is None:
             from ..face.pose import neck_weights
 
-            fp = dict(zip(self.fp_ids, self.fp_vertex))
+            fp = dict(zip(self.fp_ids, self.fp_vertex, strict=True))
             chin = self.neutral[fp["2.1"]] if "2.1" in fp else None
             front = self.neutral[fp["9.3"]] if "9.3" in fp else None
             cached = neck_weights(self.neutral, self.head_pivot, self.fapu.ES0, chin, front)
@@ -200,12 +200,15 @@ class Bank:
             "fp_ids": np.array(self.fp_ids, dtype=str), "fp_vertex": self.fp_vertex.astype(np.int64),
             "fapu": np.array([self.fapu.ES0, self.fapu.IRISD0, self.fapu.ENS0, self.fapu.MNS0, self.fapu.MW0]),
             "regions": self.regions.astype(np.float32), "region_names": np.array(self.region_names, dtype=str),
-            "face_part": (np.zeros(len(self.faces), np.int16) if self.face_part is None else self.face_part).astype(np.int16),
+            "face_part": (np.zeros(len(self.faces), np.int16) if self.face_part is None
+                          else self.face_part).astype(np.int16),
             "part_names": np.array(self.part_names, dtype=str),
             "pivot": np.full(3, np.nan) if self.pivot is None else np.asarray(self.pivot, float),
-            "skin_vertices": np.arange(self.V) if self.skin_vertices is None else np.asarray(self.skin_vertices, np.int64),
+            "skin_vertices": (np.arange(self.V) if self.skin_vertices is None
+                              else np.asarray(self.skin_vertices, np.int64)),
             "select_keys": np.array(list(self.select), dtype=str),
-            "select_weights": np.array([self.select[k] for k in self.select], np.float64).reshape(len(self.select), self.K),
+            "select_weights": np.array([self.select[k] for k in self.select],
+                                       np.float64).reshape(len(self.select), self.K),
             "json": np.array(json.dumps({"recipes": self.recipes, "meta": self.meta})),
         }
         for name, data in self.__dict__.get("_layout_data", {}).items():
@@ -327,7 +330,8 @@ class Bank:
         need(np.isfinite(self.neutral).all() and np.isfinite(self.disp).all(), "non-finite coordinates")
         if self.face_part is not None:
             need(self.face_part.shape == (len(self.faces),), "face_part must be (T,)")
-            need(self.face_part.size == 0 or (self.face_part.min() >= 0 and self.face_part.max() < len(self.part_names)),
+            need(self.face_part.size == 0
+                 or (self.face_part.min() >= 0 and self.face_part.max() < len(self.part_names)),
                  "face_part names a part that part_names does not list")
         need(np.isfinite(self.regions).all(), "non-finite region weights")
         fapu = (self.fapu.ES0, self.fapu.IRISD0, self.fapu.ENS0, self.fapu.MNS0, self.fapu.MW0)
@@ -402,7 +406,8 @@ def build_bank(rig: Rig, recipes: Recipes | str | None = None, name: str | None 
     return bank
 
 
-def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool, disp: np.ndarray) -> dict[str, np.ndarray]:
+def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool,
+                       disp: np.ndarray) -> dict[str, np.ndarray]:
     """(K,) weights for each FAP 2 expression / FAP 1 viseme the recipes select.
 
     On a rig bank a selection uses targets directly where they are entries; a target that is not

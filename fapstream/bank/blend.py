@@ -1,7 +1,7 @@
 """The inner loop that turns region weights into a mesh (runs once per rendered frame): numba's compiled
 loop, or its numpy mirror, which gives bit-identical meshes.
 
-Which one runs is chosen once per process. :mod:`fapstream.solve.jit` makes that choice for every kernel
+Which one runs is chosen once per process. :mod:`fapstream.solvers.jit` makes that choice for every kernel
 and tells this module (:func:`use`). Where no solver ran (a render worker, a script that only builds
 meshes), the first blend chooses for itself: ``FAPSTREAM_KERNELS=numpy`` or ``compiled`` as asked, and
 ``auto`` (the default) takes the compiled loop only if numba's on-disk cache already holds it, so the
@@ -76,7 +76,7 @@ def blend_regions_np(disp, regions, w, used, out):
     # the displacement sums as (3, V), one contiguous row per axis: numpy's fast layout for f * disp[k].T
     term = np.empty((3, V))
     acc = np.zeros((3, V))
-    for k, wk in zip(used.tolist(), wl):
+    for k, wk in zip(used.tolist(), wl, strict=True):
         rs = [r for r in range(R) if wk[r] != 0.0] if skip_zero else list(range(R))
         if not rs:
             continue  # f == 0 at every vertex

@@ -12,11 +12,11 @@ from typing import Iterator
 
 import numpy as np
 
-from .bank import Bank
 from ..face.pose import head_angles, rigid_rotation, rotation_matrix
 from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import FAPS, LINEAR
 from ..mpeg4.fapu import AU_RAD
+from .bank import Bank
 
 
 class FapEncoder:
@@ -37,7 +37,7 @@ class FapEncoder:
         # unidirectional FAPs keep negative values too (real files have them, and clamping would
         # tell the player a jaw that moved back did not move)
         v = np.round(np.einsum("fc,fc->f", disp_fp[self._rows], self._dirs) / self._units)
-        return {f.number: float(x) for f, x in zip(self.faps, v)}
+        return {f.number: float(x) for f, x in zip(self.faps, v, strict=True)}
 
     def frame(self, number: int, positions: np.ndarray) -> FapFrame:
         """One FAP frame from vertex positions (V, 3)."""
@@ -51,7 +51,7 @@ class FapEncoder:
                 R = rotation_matrix(*(angles * AU_RAD))
                 pivot = self.bank.head_pivot
                 pos = (pos - pivot) @ R + pivot
-                values.update({num: float(a) for num, a in zip((48, 49, 50), angles)})
+                values.update({num: float(a) for num, a in zip((48, 49, 50), angles, strict=True)})
         if self.rotations and self.bank.eye_vertices:
             for side, (yaw_fap, pitch_fap) in (("L", (23, 25)), ("R", (24, 26))):
                 idx = self.bank.eye_vertices.get(side)
@@ -100,7 +100,7 @@ def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, 
             if not (np.isfinite(fps) and FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
                 raise z.error("fps", f"expected a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {value!r}")
         elif fps is not None and not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
-            raise FapstreamError(f"--fps: expected a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {fps!r}")
+            raise FapstreamError(f"fps: expected a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {fps!r}")
         fps = 25.0 if fps is None else fps
         enc = FapEncoder(bank, rotations=rotations)
 

@@ -99,7 +99,7 @@ def layout_data(bank, name: str) -> LayoutData:
 
 def fp_points(bank) -> dict[str, np.ndarray]:
     """FP id -> neutral position (3,)."""
-    return {p: bank.neutral[v] for p, v in zip(bank.fp_ids, bank.fp_vertex)}
+    return {p: bank.neutral[v] for p, v in zip(bank.fp_ids, bank.fp_vertex, strict=True)}
 
 
 @register_layout("4")
@@ -198,29 +198,15 @@ def learned(bank) -> LayoutData:
 
 
 def kmeans(x: np.ndarray, k: int, seed: int = 0, iterations: int = 100) -> np.ndarray:
-    """(n,) cluster labels of the rows of x (n, d): k-means++ seeding from ``seed``, then Lloyd's iterations."""
-    rng = np.random.default_rng(seed)
-    n = len(x)
-    sq = np.einsum("nd,nd->n", x, x)
-    centres = [x[rng.integers(n)]]
-    d2 = np.maximum(sq - 2 * x @ centres[0] + centres[0] @ centres[0], 0.0)
-    for _ in range(1, k):
-        total = float(d2.sum())
-        i = int(rng.integers(n)) if total <= 0 else int(np.searchsorted(np.cumsum(d2), rng.random() * total))
-        i = min(i, n - 1)
-        centres.append(x[i])
-        d2 = np.minimum(d2, np.maximum(sq - 2 * x @ x[i] + x[i] @ x[i], 0.0))
-    c = np.array(centres)
-    label = np.full(n, -1)
-    for _ in range(iterations):
-        new = np.argmin(-2 * x @ c.T + np.einsum("kd,kd->k", c, c)[None], axis=1)
-        if np.array_equal(new, label):
-            break
-        label = new
-        for j in range(k):
-            members = label == j
-            if members.any():
-                c[j] = x[members].mean(axis=0)
+    """(n,) cluster labels of the rows of x (n, d): k-means++ seeding from ``seed``, then Lloyd's iterations
+    (:func:`scipy.cluster.vq.kmeans2`; a cluster left empty keeps its centre, and the caller drops it)."""
+    import warnings
+
+    from scipy.cluster.vq import kmeans2
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "One of the clusters is empty", UserWarning)
+        _, label = kmeans2(np.asarray(x, np.float64), k, iter=iterations, minit="++", seed=seed)
     return label
 
 

@@ -10,9 +10,9 @@ from importlib import resources
 from typing import Mapping
 
 from ..errors import BankError, ConfigError
+from ..face.aus import split_name
 from ..mpeg4.faps import EXPRESSIONS, VISEMES
 from ..util.yamlio import line_of, load_yaml
-from ..face.aus import split_name
 
 log = logging.getLogger(__name__)
 
@@ -49,7 +49,8 @@ def load_recipes(spec: str | os.PathLike = "default") -> Recipes:
     unknown = set(doc) - {"version", "name", "expressions", "fap1", "fap2"}
     if unknown:
         k = sorted(unknown)[0]
-        raise ConfigError(f"{path}:{line_of(doc, k)}: unknown key {k!r} (expected version, name, expressions, fap1, fap2)")
+        raise ConfigError(f"{path}:{line_of(doc, k)}: unknown key {k!r} "
+                          "(expected version, name, expressions, fap1, fap2)")
     exprs: dict[str, dict[str, float]] = {}
     section = doc["expressions"]
     for label, weights in section.items():
@@ -98,13 +99,6 @@ def resolve(weights: Mapping[str, float], targets: Mapping[str, object]) -> tupl
         for h in hits:
             out[h] = out.get(h, 0.0) + w
     return out, missing
-
-
-def fap_selection_label(recipes: Recipes | None, kind: str, number: int) -> str | None:
-    """Label the recipes give FAP 2 (kind "expression") or FAP 1 (kind "viseme") selection ``number``."""
-    if recipes is None:
-        return None
-    return (recipes.fap2 if kind == "expression" else recipes.fap1).get(number)
 
 
 def check_resolvable(recipes: Recipes, targets: Mapping[str, object], rig_name: str) -> dict[str, dict[str, float]]:

@@ -16,11 +16,11 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
 
-from ..util.cache import cached, digest
 from ..errors import BankError, ConfigError
+from ..face.rig import Rig
+from ..util.cache import cached, digest
 from .bank import FORMAT_VERSION, Bank, build_bank
 from .recipes import BUILTIN, RIG, load_recipes
-from ..face.rig import Rig
 
 BANK_CACHE_KIND = "bank"  # cache files are bank-KEY.npz (see fapstream.util.cache.cached)
 BANK_FILE_SUFFIX = ".npz"
@@ -201,6 +201,6 @@ def rig_fingerprint(rig: Rig) -> str:
 
 def _code_version() -> str:
     from .. import __version__
-    from . import bank, recipes, regions
+    from . import bank, layouts, recipes, regions
 
-    return digest(__version__, *(open(m.__file__, "rb").read() for m in (bank, recipes, regions)))
+    return digest(__version__, *(open(m.__file__, "rb").read() for m in (bank, layouts, recipes, regions)))

@@ -26,7 +26,7 @@ def bank_summary(bank: Bank) -> dict:
         "vertices": bank.V,
         "faces": int(len(bank.faces)),
         "labels": list(bank.labels),
-        "fp": {p: int(v) for p, v in zip(bank.fp_ids, bank.fp_vertex)},
+        "fp": {p: int(v) for p, v in zip(bank.fp_ids, bank.fp_vertex, strict=True)},
         "fapu": bank.fapu.as_dict(),
         "units": bank.units,
         "regions": list(bank.region_names),

@@ -48,7 +48,8 @@ def check_fp_map(points: Mapping[str, np.ndarray], symmetric: bool = True) -> li
         if side == "L" and dx <= tol * 0.5:
             problems.append(f"{pid} ({feature_point(pid).description}) should be at +x (face's left), x-mid = {dx:.3g}")
         elif side == "R" and dx >= -tol * 0.5:
-            problems.append(f"{pid} ({feature_point(pid).description}) should be at -x (face's right), x-mid = {dx:.3g}")
+            problems.append(f"{pid} ({feature_point(pid).description}) should be at -x (face's right), "
+                            f"x-mid = {dx:.3g}")
         elif side == "M" and abs(dx) > tol:
             problems.append(f"{pid} ({feature_point(pid).description}) should be on the midline, x-mid = {dx:.3g}")
         if symmetric and side == "L":
@@ -60,7 +61,8 @@ def check_fp_map(points: Mapping[str, np.ndarray], symmetric: bool = True) -> li
 
     for a, b in _ABOVE:
         if a in P and b in P and not P[a][1] > P[b][1]:
-            problems.append(f"{a} ({feature_point(a).description}) should be above {b} ({feature_point(b).description})")
+            problems.append(f"{a} ({feature_point(a).description}) should be above "
+                            f"{b} ({feature_point(b).description})")
 
     face = {k: v for k, v in P.items() if feature_point(k).group in (2, 3, 4, 5, 8, 9)}
     if "9.3" in P:
@@ -77,7 +79,8 @@ def check_fp_map(points: Mapping[str, np.ndarray], symmetric: bool = True) -> li
         if corner in P and lips:
             extreme = max(lips, key=lambda k: sign * lips[k][0])
             if extreme != corner:
-                problems.append(f"{corner} (outer lip corner) should be the lip point furthest to that side, not {extreme}")
+                problems.append(f"{corner} (outer lip corner) should be the lip point furthest to that side, "
+                                f"not {extreme}")
     for pupil, inner, outer in (("3.5", "3.11", "3.7"), ("3.6", "3.8", "3.12")):
         if all(k in P for k in (pupil, inner, outer)):
             lo, hi = sorted((P[inner][0], P[outer][0]))

@@ -35,7 +35,8 @@ class GltfFile:
 
     def _view(self, index: int, dtype, count: int, width: int) -> np.ndarray:
         bv = self.gltf.bufferViews[index]
-        return np.frombuffer(self.blob, dtype=dtype, count=count * width, offset=bv.byteOffset or 0).reshape(count, width)
+        return np.frombuffer(self.blob, dtype=dtype, count=count * width,
+                             offset=bv.byteOffset or 0).reshape(count, width)
 
     def read(self, index: int) -> np.ndarray:
         """Accessor ``index`` as a dense (count, width) array (sparse substitutions applied)."""
@@ -43,7 +44,8 @@ class GltfFile:
         width = _WIDTH[acc.type]
         dtype = _DTYPES[acc.componentType]
         if acc.bufferView is not None:
-            out = self._view(acc.bufferView, dtype, acc.count, width).astype(np.float64 if dtype == np.float32 else dtype)
+            out = self._view(acc.bufferView, dtype, acc.count, width).astype(
+                np.float64 if dtype == np.float32 else dtype)
         else:
             out = np.zeros((acc.count, width), np.float64)
         if acc.sparse is not None:
@@ -86,7 +88,8 @@ class GltfFile:
         node = g.nodes[node_i]
         mesh = g.meshes[node.mesh]
         anim = self._animated(i) if i is not None else {}
-        weights = anim.get((node_i, "weights"), np.asarray(mesh.weights or [0.0] * len(mesh.primitives[0].targets or [])))
+        weights = anim.get((node_i, "weights"),
+                           np.asarray(mesh.weights or [0.0] * len(mesh.primitives[0].targets or [])))
         mats = None
         if node.skin is not None:
             skin = g.skins[node.skin]
@@ -109,7 +112,7 @@ class GltfFile:
     def _posed(self, prim, weights: np.ndarray, mats: np.ndarray | None) -> np.ndarray:
         """(n, 3) positions of one primitive: neutral + weighted targets, then skinned by ``mats`` (J, 4, 4)."""
         pos = self.read(prim.attributes.POSITION)
-        for w, t in zip(weights, prim.targets or []):
+        for w, t in zip(weights, prim.targets or [], strict=False):
             if w != 0:
                 pos = pos + w * self.read(t["POSITION"])
         if mats is None:

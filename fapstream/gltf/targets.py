@@ -50,7 +50,7 @@ class TargetLayout:
         """(N, V, 3) float32 per-target deltas of a per-entry field (K, V, 3), split by region like the targets."""
         out = np.empty((len(self), bank.V, 3), np.float32)
         rho = np.asarray(bank.regions, np.float32)
-        for n, (k, r) in enumerate(zip(self.entry, self.region)):
+        for n, (k, r) in enumerate(zip(self.entry, self.region, strict=True)):
             out[n] = field[k] if r < 0 else field[k] * rho[:, r, None]
         return out
 

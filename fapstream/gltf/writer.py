@@ -212,7 +212,8 @@ def _animation(packer: _Packer, anim: Animation, layout: TargetLayout, sk: Skele
     def channel(node: int, path: str, values: np.ndarray) -> None:
         samplers.append(AnimationSampler(input=times, output=packer.accessor(np.ascontiguousarray(values, np.float32)),
                                          interpolation=anim.interpolation))
-        channels.append(AnimationChannel(sampler=len(samplers) - 1, target=AnimationChannelTarget(node=node, path=path)))
+        channels.append(AnimationChannel(sampler=len(samplers) - 1,
+                                         target=AnimationChannelTarget(node=node, path=path)))
 
     channel(face_node, "weights", layout.weights(anim.weights).reshape(-1))
     rot, trans = sk.pose(anim.head, anim.eyes, anim.thrust)
@@ -263,13 +264,15 @@ def build_gltf(bank: Bank, animation: Animation | None = None, layout: str = SPL
                                JOINTS_0=packer.accessor(sk.joints[ids], ARRAY_BUFFER),
                                WEIGHTS_0=packer.accessor(sk.weights[ids], ARRAY_BUFFER))
             attrs._VERTEX = packer.accessor(ids.astype(np.float32), ARRAY_BUFFER)  # the bank's vertex numbers
-            g.materials.append(Material(name=name, doubleSided=not cull_back_faces, pbrMetallicRoughness=PbrMetallicRoughness(
-                baseColorFactor=list(m.linear_rgba()), metallicFactor=m.metallic, roughnessFactor=m.roughness)))
+            g.materials.append(Material(name=name, doubleSided=not cull_back_faces,
+                                        pbrMetallicRoughness=PbrMetallicRoughness(
+                                            baseColorFactor=list(m.linear_rgba()), metallicFactor=m.metallic,
+                                            roughnessFactor=m.roughness)))
             index_type = np.uint16 if len(ids) <= 65535 else np.uint32
             prims.append(Primitive(attributes=attrs, indices=packer.accessor(local.astype(index_type),
                                                                              ELEMENT_ARRAY_BUFFER),
-                                   material=len(g.materials) - 1, targets=_targets(packer, d_pos[:, ids], d_nrm[:, ids]),
-                                   mode=TRIANGLES))
+                                   material=len(g.materials) - 1,
+                                   targets=_targets(packer, d_pos[:, ids], d_nrm[:, ids]), mode=TRIANGLES))
         g.nodes.append(Node(name="face", mesh=0, skin=0))
     g.meshes.append(Mesh(name="face", primitives=prims, weights=[0.0] * len(tl),
                          extras={"targetNames": list(tl.names), "vertexCount": bank.V}))

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..util.cache import cache_file, cached
-from ..mpeg4.fapu import fapu_from_points
 from ..face.rig import PART_NAMES, Rig
+from ..mpeg4.fapu import fapu_from_points
+from ..util.cache import cache_file, cached
 
 GENERATOR_VERSION = "1.0"
 RIG_NAME = "fapstream-head"
@@ -39,10 +39,11 @@ _memory: dict[str, Rig] = {}
 def generator_key() -> str:
     """Hash (hex, 16 chars) of the generator's source code and version: the disk cache's key."""
     from ..face import aus, rig
+    from ..util import geometry
 
     h = hashlib.sha256(GENERATOR_VERSION.encode())
     here = Path(__file__).parent
-    for f in [here / name for name in _SOURCE_FILES] + [aus.__file__, rig.__file__, __file__]:
+    for f in [here / name for name in _SOURCE_FILES] + [aus.__file__, rig.__file__, geometry.__file__, __file__]:
         h.update(Path(f).read_bytes())
     return h.hexdigest()[:16]
 
@@ -150,7 +151,7 @@ def _load(path: Path) -> Rig:
         rig = Rig(
             name=str(z["name"]), neutral=z["neutral"].astype(np.float64), faces=z["faces"].astype(np.int32),
             targets={n: np.ascontiguousarray(T[i], np.float32) for i, n in enumerate(names)},
-            fp={str(k): int(v) for k, v in zip(z["fp_ids"], z["fp_vertices"])},
+            fp={str(k): int(v) for k, v in zip(z["fp_ids"], z["fp_vertices"], strict=True)},
             face_part=z["face_part"].astype(np.int16), part_names=tuple(str(p) for p in z["part_names"]),
             eye_vertices={"L": z["eye_L"].astype(np.int64), "R": z["eye_R"].astype(np.int64)},
             eye_centres={"L": z["centre_L"].astype(float), "R": z["centre_R"].astype(float)},

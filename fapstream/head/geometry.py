@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import ConvexHull, cKDTree
 
+from ..util.geometry import points_in_polygon
 from .sdf import EYE_CENTRE, EYE_RADIUS, LID_SHELL, raycast, skin_sdf
 
 ORIGIN = np.array([0.0, 0.5, 0.5])  # ray origin for the skin; the head is star-shaped around it
@@ -245,13 +246,13 @@ def build_eye_left(mb: MeshBuilder) -> dict:
     rings["back"] = int(mb.add(back[None])[0])
 
     # triangles: skin strips, margin (upper one dark: the lash line), lining, back fan
-    for a_, b_ in zip(skin_ids[:-1], skin_ids[1:]):
+    for a_, b_ in zip(skin_ids[:-1], skin_ids[1:], strict=True):
         mb.strip(a_, b_, "skin")
     upper_q = sh.upper | np.roll(sh.upper, -1)  # quads touching the upper lid
     mb.strip(skin_ids[-1], rings["margin"], np.where(upper_q, "lashes", "skin"))
     mb.strip(rings["margin"], rings["rim"], np.where(upper_q, "lashes", "skin"))
     seq = [rings["rim"]] + rings["lining"]
-    for a_, b_ in zip(seq[:-1], seq[1:]):
+    for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
         mb.strip(a_, b_, "gums")
     mb.fan(rings["lining"][-1], rings["back"], "gums")
     return {"shape": sh, "rings": rings, "open_dir": o, "rim_dir": rim_dir}
@@ -324,7 +325,7 @@ def build_mouth(mb: MeshBuilder) -> dict:
     inner_up = [(-0.02, -0.22), (0.12, -0.45), (0.45, -0.58), (1.15, -0.6)]
     inner_lo = [(0.02, -0.22), (-0.15, -0.45), (-0.55, -0.62), (-1.1, -0.68)]
     inner_pts = []
-    for i, ((dyu, dzu), (dyl, dzl)) in enumerate(zip(inner_up, inner_lo)):
+    for i, ((dyu, dzu), (dyl, dzl)) in enumerate(zip(inner_up, inner_lo, strict=True)):
         dy = np.where(up, dyu, np.where(lo, dyl, 0.0)) * tap
         dz = np.where(up, dzu, np.where(lo, dzl, 0.5 * (dzu + dzl))) * (0.3 + 0.7 * tap)
         x = wc * u * (1 - 0.02 * (i + 1))
@@ -335,7 +336,7 @@ def build_mouth(mb: MeshBuilder) -> dict:
     bag_lo = [(-1.5, -1.1), (-1.9, -2.2), (-1.9, -3.6), (-1.5, -5.0), (-0.7, -5.9)]
     bag_w = [2.6, 2.9, 2.9, 2.6, 1.8]
     bag_pts = []
-    for (dyu, dzu), (dyl, dzl), w in zip(bag_up, bag_lo, bag_w):
+    for (dyu, dzu), (dyl, dzl), w in zip(bag_up, bag_lo, bag_w, strict=True):
         x = w * u
         dy = np.where(up, dyu, np.where(lo, dyl, 0.0)) * tap
         dz = np.where(up, dzu, np.where(lo, dzl, 0.5 * (dzu + dzl)))
@@ -352,13 +353,13 @@ def build_mouth(mb: MeshBuilder) -> dict:
     rings["throat"] = int(mb.add(throat)[0])
 
     seq = rings["skin"] + [rings["border"]]
-    for a_, b_ in zip(seq[:-1], seq[1:]):
+    for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
         mb.strip(a_, b_, "skin")
     seq = [rings["border"]] + rings["red"] + [rings["contact"]] + rings["inner"]
-    for a_, b_ in zip(seq[:-1], seq[1:]):
+    for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
         mb.strip(a_, b_, "lips")
     seq = [rings["inner"][-1]] + rings["bag"]
-    for a_, b_ in zip(seq[:-1], seq[1:]):
+    for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
         mb.strip(a_, b_, "mouth")
     mb.fan(rings["bag"][-1], rings["throat"], "mouth")
     return {"rings": rings, "u": u, "side": side, "psi": psi}
@@ -427,16 +428,6 @@ def _magnify(D: np.ndarray) -> np.ndarray:
     return out
 
 
-def _in_polygon(q: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """(N,) bool: points q (N, 2) inside the closed polygon poly (M, 2) (even-odd rule)."""
-    x, y = q[:, 0:1], q[:, 1:2]
-    x1, y1 = poly[:, 0][None], poly[:, 1][None]
-    x2, y2 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
-    cond = (y1 > y) != (y2 > y)
-    xi = x1 + (y - y1) * (x2 - x1) / np.where(y2 == y1, 1e-30, y2 - y1)
-    return (np.sum(cond & (x < xi), axis=1) % 2) == 1
-
-
 def _dist_to_polygon(q: np.ndarray, poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Distance (N,) from points q (N, 2) to the closed polygon's edges, and the length of the nearest edge."""
     a = poly[None]
@@ -473,13 +464,13 @@ def _hull_skin(D: np.ndarray, features: list[tuple[np.ndarray, np.ndarray]]) -> 
         on[ids] = True
         cand = np.all(on[T], axis=1)
         cen = D[T[cand]].mean(axis=1)
-        inside = _in_polygon(cen[:, :2] / cen[:, 2:3], poly)
+        inside = points_in_polygon(cen[:, :2] / cen[:, 2:3], poly)
         idx = np.nonzero(cand)[0][inside]
         keep[idx] = False
     T = T[keep]
     edges = set(map(tuple, np.concatenate([T[:, [0, 1]], T[:, [1, 2]], T[:, [2, 0]]])))
     for ids, _ in features:
-        for p, q in zip(ids[:-1], ids[1:]):
+        for p, q in zip(ids[:-1], ids[1:], strict=True):
             if (p, q) not in edges and (q, p) not in edges:
                 raise RuntimeError("head generator: a feature ring edge is missing from the skin triangulation")
     return T
@@ -576,7 +567,7 @@ def _skin_parts(cen: np.ndarray, brow_poly: np.ndarray) -> np.ndarray:
     d = _unit(cen - ORIGIN)
     front = d[:, 2] > 0.3
     inb = np.zeros(len(cen), bool)
-    inb[front] = _in_polygon(d[front, :2] / d[front, 2:3], brow_poly)
+    inb[front] = points_in_polygon(d[front, :2] / d[front, 2:3], brow_poly)
     out[inb] = "brows"
     th = np.arctan2(cen[:, 0], cen[:, 2] - HAIR_AXIS_Z)
     out[(cen[:, 1] > hairline_height(th)) & ~inb] = "hair"
@@ -628,7 +619,7 @@ def build_skin() -> tuple[MeshBuilder, dict]:
     drop = np.zeros(len(D), bool)
     for poly in (poly_eye, poly_m):
         dist, seg = _dist_to_polygon(q[front], poly)
-        drop[np.nonzero(front)[0][(dist < 0.6 * seg) | _in_polygon(q[front], poly)]] = True
+        drop[np.nonzero(front)[0][(dist < 0.6 * seg) | points_in_polygon(q[front], poly)]] = True
     # keep regular points off the outline rows so the rows' edges become triangle edges
     for row in [brow["dirs"], hair["dirs"]] + neck:
         rt = cKDTree(row)
@@ -668,10 +659,10 @@ def build_skin() -> tuple[MeshBuilder, dict]:
         mb.tri(g[T[sel]], nm)
         mb.tri(gm[T[sel]][:, ::-1], nm)
     for blk, flip in ((eL, False), (eR, True)):
-        for faces, part in zip(eb.F, eb.P):
+        for faces, part in zip(eb.F, eb.P, strict=True):
             f = blk[faces]
             mb.tri(f[:, ::-1] if flip else f, PART_LIST[part[0]])
-    for faces, part in zip(mb_.F, mb_.P):
+    for faces, part in zip(mb_.F, mb_.P, strict=True):
         mb.tri(mo[faces], PART_LIST[part[0]])
     info = {"eye_L": _offset_rings(eye["rings"], int(eL[0])), "eye_R": _offset_rings(eye["rings"], int(eR[0])),
             "mouth": _offset_rings(mouth["rings"], int(mo[0])), "mouth_u": mouth["u"], "mouth_side": mouth["side"],
@@ -694,7 +685,7 @@ def _lat_long(mb: MeshBuilder, ring_pts: list[np.ndarray], front: np.ndarray, ba
     f = int(mb.add(front[None], group)[0])
     rings = [mb.add(r, group) for r in ring_pts]
     mb.fan(rings[0][::-1], f, parts[0])
-    for i, (a, b) in enumerate(zip(rings[:-1], rings[1:])):
+    for i, (a, b) in enumerate(zip(rings[:-1], rings[1:], strict=True)):
         mb.strip(a, b, parts[i + 1])
     out = {"front": f, "rings": rings}
     if back is not None:
@@ -890,7 +881,7 @@ def build_ear(mb: MeshBuilder, side: str) -> dict:
         mb.fan(r[::-1] if flip else r, c, "skin")
 
     fan(ring_ids[0], int(ids[0][0]))
-    for a_, b_ in zip(ring_ids[:-1], ring_ids[1:]):
+    for a_, b_ in zip(ring_ids[:-1], ring_ids[1:], strict=True):
         if flip:
             mb.strip(a_, b_, "skin")
         else:

@@ -30,8 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..face.aus import ACTION_UNITS
-from .sdf import skin_sdf
+from ..util.geometry import vertex_normals
 from .geometry import JAW_HINGE, MOUTH_W, MOUTH_Y, MOUTH_Z, MX, N_EYE, N_MOUTH, HeadGeometry
+from .sdf import skin_sdf
 
 MOUTH_CORNER = np.array([MOUTH_W, MOUTH_Y + 0.03, 9.27])
 
@@ -43,15 +44,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def _smoothstep(x) -> np.ndarray:
     x = np.clip(x, 0.0, 1.0)
     return x * x * (3.0 - 2.0 * x)
-
-
-def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """(V, 3) area-weighted unit vertex normals of the mesh V (V, 3), F (T, 3)."""
-    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
-    n = np.zeros_like(V)
-    for i in range(3):
-        np.add.at(n, F[:, i], fn)
-    return _unit(n)
 
 
 def sdf_normals(P: np.ndarray, h: float = 0.05) -> np.ndarray:
@@ -91,9 +83,9 @@ def mouth_fields(geo: HeadGeometry, V: np.ndarray) -> tuple[np.ndarray, np.ndarr
     psi = 2 * np.pi * np.arange(N_MOUTH) / N_MOUTH
     ns = len(r["skin"])
     rings = [(ids, -1.0 + k / ns) for k, ids in enumerate(r["skin"])]
-    rings += [(r["border"], 0.0)] + list(zip(r["red"], [0.15, 0.33, 0.52, 0.7, 0.86]))
-    rings += [(r["contact"], 1.0)] + list(zip(r["inner"], [1.2, 1.45, 1.75, 2.0]))
-    rings += list(zip(r["bag"], [2.25, 2.5, 2.75, 3.0, 3.25]))
+    rings += [(r["border"], 0.0)] + list(zip(r["red"], [0.15, 0.33, 0.52, 0.7, 0.86], strict=True))
+    rings += [(r["contact"], 1.0)] + list(zip(r["inner"], [1.2, 1.45, 1.75, 2.0], strict=True))
+    rings += list(zip(r["bag"], [2.25, 2.5, 2.75, 3.0, 3.25], strict=True))
     for ids, tv in rings:
         t[ids] = tv
         side[ids] = r["side"]
@@ -150,7 +142,7 @@ def context(geo: HeadGeometry) -> FaceContext:
     ramp = [1.0, 1.0, 0.95, 0.8, 0.6, 0.4, 0.2, 0.0]  # skin rings, outermost first
     for s in ("L", "R"):
         e = geo.eye[s]
-        for ids, wv in zip(e["skin"], ramp):
+        for ids, wv in zip(e["skin"], ramp, strict=True):
             free[ids] = wv
         for ids in [e["margin"], e["rim"], *e["lining"], np.array([e["back"]])]:
             free[ids] = 0.0
@@ -178,8 +170,8 @@ def linear_muscle(ctx: FaceContext, attach, insert, pull: float, angle: float = 
     length (from the attachment) where skin starts to move.
     """
     A = np.asarray(attach, float)
-    I = np.asarray(insert, float)
-    ax = I - A
+    ins = np.asarray(insert, float)
+    ax = ins - A
     L = np.linalg.norm(ax)
     v = ctx.V - A
     D = np.linalg.norm(v, axis=1)
@@ -364,7 +356,8 @@ def _au1(c):  # inner brow raiser: medial frontalis, forehead furrows curved up 
     L = c.left
     d = linear_muscle(c, (1.2, 9.8, 6.8), (1.3, 1.75, 9.45), 0.85, angle=22, reach=2.2, mask=L, start=0.25)
     y = c.V[:, 1] - 0.25 * np.exp(-(c.V[:, 0] / 1.5) ** 2)
-    d += grooves(c, y, [3.4, 4.5, 5.6], 0.16, 0.07, _region_y(c, 2.9, 6.4, -2.6, 3.0) * L * np.exp(-((c.V[:, 0] - 0.6) / 2.2) ** 2))
+    d += grooves(c, y, [3.4, 4.5, 5.6], 0.16, 0.07,
+                 _region_y(c, 2.9, 6.4, -2.6, 3.0) * L * np.exp(-((c.V[:, 0] - 0.6) / 2.2) ** 2))
     return d
 
 

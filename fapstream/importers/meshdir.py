@@ -44,11 +44,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BankError
+from ..face.fpcheck import check_fp_map
+from ..face.rig import PART_NAMES, Rig
 from ..mpeg4.fapu import REQUIRED_FPS
 from ..mpeg4.fdp import FP_IDS
-from ..face.fpcheck import check_fp_map
 from .meshio import MESH_SUFFIXES, MeshData, read_mesh
-from ..face.rig import PART_NAMES, Rig
 
 log = logging.getLogger(__name__)
 

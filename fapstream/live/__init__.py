@@ -10,6 +10,6 @@
   ``tcp:PORT`` (text frames over a plain socket);
 - ``web/``: the viewer (plain ES modules) and the three.js files it imports, vendored with their licence.
 
-May import: :mod:`fapstream.errors`, ``util``, ``mpeg4``, ``face``, ``bank``, ``solve``, ``gltf``,
+May import: :mod:`fapstream.errors`, ``util``, ``mpeg4``, ``face``, ``bank``, ``solvers``, ``gltf``,
 ``pipeline``.
 """

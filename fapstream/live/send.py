@@ -22,7 +22,7 @@ def send_stream(url: str, fap_path: str, wav_path: str | None = None, token: str
     ``wav_path`` (announced to start at the first frame); returns the frames sent."""
     require_aiohttp()
     if not url.startswith(("ws://", "wss://")):
-        raise FapstreamError(f"--to {url}: expected a WebSocket URL such as ws://127.0.0.1:8765/ingest")
+        raise FapstreamError(f"server {url}: expected a WebSocket URL such as ws://127.0.0.1:8765/ingest")
     stream = read_fap(fap_path)
     audio = None
     if wav_path is not None:
@@ -31,7 +31,7 @@ def send_stream(url: str, fap_path: str, wav_path: str | None = None, token: str
     try:
         return asyncio.run(_send(url, stream, audio, token, os.path.basename(fap_path)))
     except OSError as e:  # aiohttp's connection errors are OSErrors
-        raise FapstreamError(f"--to {url}: cannot connect ({one_line(str(e))}); is fapplay serve running there?") \
+        raise FapstreamError(f"server {url}: cannot connect ({one_line(str(e))}); is fapplay serve running there?") \
             from None
 
 
@@ -47,7 +47,7 @@ async def _send(url: str, stream, audio: bytes | None, token: str | None, name: 
         try:
             ws = await session.ws_connect(url, headers=headers, max_msg_size=1 << 20)
         except aiohttp.WSServerHandshakeError as e:
-            raise FapstreamError(f"--to {url}: the server refused the connection ({e.status} {e.message})") from None
+            raise FapstreamError(f"server {url}: the server refused the connection ({e.status} {e.message})") from None
         async with ws:
             async def replies():  # the server answers only with errors: show them as they come
                 async for msg in ws:

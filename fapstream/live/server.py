@@ -31,16 +31,17 @@ from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ConfigError, FapFormatError, FapstreamError
+from ..errors import ConfigError, FapFormatError
 from ..mpeg4.fapfile import FrameFeed
+from ..util.checks import number
+from ..util.optional import optional, require
 from ..util.text import one_line
 from .pacing import QUEUE_FRAMES, Pacer
 from .solving import LiveSolver
 
-try:  # an optional part (pip install 'fapstream[live]'): only fapplay serve needs it
-    from aiohttp import WSMsgType, web
-except ImportError:  # pragma: no cover - exercised where aiohttp is absent
-    WSMsgType = web = None
+FEATURE = "the live server"
+# an optional part (pip install 'fapstream[live]'): a stand-in raising MissingDependency when aiohttp is absent
+web = optional("aiohttp.web", "live", FEATURE, "aiohttp")
 
 log = logging.getLogger("fapstream.live")
 
@@ -50,10 +51,9 @@ VIEWER_MESSAGE = 4096  # viewers send nothing but small control messages
 LATENCY_WINDOW = 100_000  # frames the latency figures are taken over
 
 
-def require_aiohttp() -> None:
-    """Raise a one-line FapstreamError with the install command if aiohttp is absent."""
-    if web is None:
-        raise FapstreamError("fapplay serve needs aiohttp, which is not installed: pip install 'fapstream[live]'")
+def require_aiohttp(feature: str = FEATURE) -> None:
+    """Raise MissingDependency (one line, with the install command) if aiohttp is absent."""
+    require("aiohttp.web", "live", feature, "aiohttp")
 
 
 def is_loopback(host: str) -> bool:
@@ -82,16 +82,18 @@ class ServeConfig:
     def check(self) -> "ServeConfig":
         """Raise ConfigError naming the setting that cannot be used."""
         if not is_loopback(self.host) and not self.token:
-            raise ConfigError(f"--host {self.host}: not a loopback address, so anyone who can reach it could drive "
-                              f"the face; give --token SECRET (clients send ?token=SECRET or the {TOKEN_HEADER} header)")
-        if not 0 <= self.port <= 65535:
-            raise ConfigError(f"--port {self.port}: expected 0..65535 (0: any free port)")
-        for name, lo, hi in (("max_viewers", 1, 1024), ("max_senders", 1, 64), ("max_message", 1024, 16 << 20),
-                             ("max_audio", 1024, 256 << 20)):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ConfigError(f"--{name.replace('_', '-')} {v}: expected {lo}..{hi}")
+            raise ConfigError(f"host {self.host}: not a loopback address, so anyone who can reach it could drive "
+                              f"the face; set the token option (clients then send ?token=SECRET or the "
+                              f"{TOKEN_HEADER} header)")
+        number(self.port, int, 0, 65535, "port (0: any free port)")
+        for name, (lo, hi) in LIMITS.items():
+            number(getattr(self, name), int, lo, hi, name)
         return self
+
+
+# the bounds ServeConfig.check holds these settings to
+LIMITS = {"max_viewers": (1, 1024), "max_senders": (1, 64), "max_message": (1024, 16 << 20),
+          "max_audio": (1024, 256 << 20)}
 
 
 class Viewer:
@@ -262,7 +264,7 @@ class LiveServer:
     async def _viewer(self, request):
         if len(self.viewers) >= self.config.max_viewers:
             raise web.HTTPServiceUnavailable(text=f"fapstream: {self.config.max_viewers} viewers already watch "
-                                                  "(--max-viewers)\n")
+                                                  "(the max_viewers limit)\n")
         ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=VIEWER_MESSAGE)
         await ws.prepare(request)
         self._numbers += 1
@@ -309,23 +311,23 @@ class LiveServer:
 
         try:
             async for msg in ws:
-                if msg.type == WSMsgType.TEXT and len(msg.data) > cfg.max_message:
+                if msg.type == web.WSMsgType.TEXT and len(msg.data) > cfg.max_message:
                     await refuse(f"expected a text message of at most {cfg.max_message} bytes, got {len(msg.data)}")
-                elif msg.type == WSMsgType.TEXT and msg.data.lstrip().startswith("{"):
+                elif msg.type == web.WSMsgType.TEXT and msg.data.lstrip().startswith("{"):
                     audio_at = await self._control(msg.data, refuse)
-                elif msg.type == WSMsgType.TEXT:
+                elif msg.type == web.WSMsgType.TEXT:
                     await self.feed_lines(feed, pacer, msg.data, reply)
-                elif msg.type == WSMsgType.BINARY and audio_at is not None:
+                elif msg.type == web.WSMsgType.BINARY and audio_at is not None:
                     if msg.data[:4] == b"RIFF" and msg.data[8:12] == b"WAVE" and len(msg.data) <= cfg.max_audio:
                         self.relay_audio(msg.data, audio_at, feed.path, feed.header.fps)
                     else:
                         await refuse(f"expected a WAV file of at most {cfg.max_audio} bytes after the audio "
                                      f"announcement, got {len(msg.data)} bytes starting {msg.data[:4]!r}")
                     audio_at = None
-                elif msg.type == WSMsgType.BINARY:
+                elif msg.type == web.WSMsgType.BINARY:
                     await refuse(f"expected text messages (.fap lines), got {len(msg.data)} bytes of binary "
                                  "(audio goes after an {\"type\": \"audio\", \"frame\": N} message)")
-                elif msg.type == WSMsgType.ERROR:  # e.g. a message over aiohttp's limit: it closes with 1009
+                elif msg.type == web.WSMsgType.ERROR:  # e.g. a message over aiohttp's limit: it closes with 1009
                     self.errors += 1
                     log.warning("%s: %s", feed.path, one_line(str(ws.exception())))
             await pacer.drain()  # a sender that sent a burst and left still gets its frames played

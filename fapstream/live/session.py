@@ -12,7 +12,7 @@ from ..bank.sources import load_bank
 from ..gltf.writer import write_gltf
 from ..mpeg4.info import fap_info
 from ..pipeline.options import PlayOptions
-from ..solve.base import make_solver
+from ..solvers.base import make_solver
 from ..util.atomic import temporary_run_folder
 from .record import Recorder
 from .server import LiveServer, ServeConfig, require_aiohttp, web

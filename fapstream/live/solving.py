@@ -3,8 +3,9 @@
 Message formats (JSON text, one message per WebSocket frame):
 
 - ``hello`` (first message on ``/ws``): ``{"type": "hello", "bank", "labels": [K], "regions": [R], "layout"
-  (the region layout's name, :mod:`fapstream.bank.layouts`; null for one whole-face blend), "targets": [[k, r], ...]`` (for each morph target of ``/bank.glb`` in order: its entry and region row,
-  ``r = -1`` for a whole-entry target), ``"target_names", "joints": [names], "fps"}``;
+  (the region layout's name, :mod:`fapstream.bank.layouts`; null for one whole-face blend), "targets": [[k, r],
+  ...]`` (for each morph target of ``/bank.glb`` in order: its entry and region row, ``r = -1`` for a whole-entry
+  target), ``"target_names", "joints": [names], "fps"}``;
 - ``frame``: ``{"type": "frame", "frame": n (the server's count from 0), "t": seconds, "source_frame":
   the sender's frame number, "weights": [R][K] (rounded to 1e-4), "head": [pitch, yaw, roll] radians,
   "eyes": [[yaw, pitch] left, right] radians, "thrust": [left, right] model units, "joints": {name:
@@ -23,7 +24,7 @@ from ..gltf.targets import SPLIT, WHOLE, target_layout
 from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import N_FAPS
 from ..mpeg4.motion import FapToMotion
-from ..solve.base import Solver
+from ..solvers.base import Solver
 
 WEIGHT_DECIMALS = 4  # weights are sent rounded to 1e-4
 POSE_DECIMALS = 6  # angles, quaternions and offsets
@@ -62,7 +63,7 @@ class LiveSolver:
         return {"type": "hello", "bank": self.bank.name, "labels": list(self.bank.labels),
                 "regions": list(self.bank.region_names) if self.solver.R > 1 else ["face"],
                 "layout": self.solver.layout if self.solver.R > 1 else None,
-                "targets": [[int(k), int(r)] for k, r in zip(self.layout.entry, self.layout.region)],
+                "targets": [[int(k), int(r)] for k, r in zip(self.layout.entry, self.layout.region, strict=True)],
                 "target_names": list(self.layout.names), "joints": list(self.skeleton.names), "fps": self.fps}
 
     def solve(self, frame: FapFrame, t: float) -> dict:

@@ -5,10 +5,11 @@ FAP 1..68) and a value line (the frame number, then one value per FAP whose flag
 for FAP 1 viseme, six for FAP 2 expression, one number for every other FAP, in FAPU).
 
 The reader accepts every variant real files use (comments anywhere, versions 2.0-2.2, names with
-spaces, CRLF, TABs, a leading UTF-8 byte-order mark, 69-flag masks, the one-field FAP 1 of some writers, float values, frame numbers
-from 0 or 1, gaps, masks changing per frame) and streams: frames are parsed one at a time. Anything
-non-standard it accepts is reported once in ``FapReader.warnings`` (not logged: callers show them); ``strict=True`` rejects it
-instead. Every problem raises :class:`~fapstream.errors.FapFormatError` naming file and line.
+spaces, CRLF, TABs, a leading UTF-8 byte-order mark, 69-flag masks, the one-field FAP 1 of some writers, float
+values, frame numbers from 0 or 1, gaps, masks changing per frame) and streams: frames are parsed one at a time.
+Anything non-standard it accepts is reported once in ``FapReader.warnings`` (not logged: callers show them);
+``strict=True`` rejects it instead. Every problem raises :class:`~fapstream.errors.FapFormatError` naming file and
+line.
 
 Limits (hostile or broken input fails at the offending line instead of exhausting memory or time), in
 both tolerant and strict mode:
@@ -222,7 +223,8 @@ class FapReader:
         try:
             float(version)
         except ValueError:
-            raise self._error(f"version {version!r}", "a version number such as 2.1 as the first header field") from None
+            raise self._error(f"version {version!r}",
+                              "a version number such as 2.1 as the first header field") from None
         if version not in KNOWN_VERSIONS:
             self._lenient("version", f"unknown .fap version {version!r} (read as 2.1)")
         if len(tok) == 3:
@@ -329,7 +331,8 @@ class FapReader:
         except ValueError:
             f = _finite(text)
             if f is None or f != int(f) or f < 0:
-                raise self._error(f"frame number {text!r}", "a whole frame number >= 0 first on the value line") from None
+                raise self._error(f"frame number {text!r}",
+                                  "a whole frame number >= 0 first on the value line") from None
             number = int(f)
             self._lenient("framefloat", f"frame number written as {text!r}")
         if number < 0:
@@ -375,12 +378,14 @@ class FapReader:
         if arr is None or not np.isfinite(arr).all():
             for j, t in enumerate(tok):
                 if _finite(t) is None:
-                    raise self._error(f"{t!r} as the value of FAP {faps[j] + 1} ({FAPS[faps[j]].name}, token {pos + j + 1})",
+                    raise self._error(f"{t!r} as the value of FAP {faps[j] + 1} "
+                                      f"({FAPS[faps[j]].name}, token {pos + j + 1})",
                                       "a finite number") from None
         big = np.flatnonzero(np.abs(arr) > MAX_FAP_VALUE)
         if big.size:
             j = int(big[0])
-            raise self._error(f"{tok[j]!r} as the value of FAP {faps[j] + 1} ({FAPS[faps[j]].name}, token {pos + j + 1})",
+            raise self._error(f"{tok[j]!r} as the value of FAP {faps[j] + 1} "
+                              f"({FAPS[faps[j]].name}, token {pos + j + 1})",
                               f"a FAP value within +-{MAX_FAP_VALUE:g} FAPU")
         if "float" not in self._warned and any(("." in t or "e" in t or "E" in t) for t in tok):
             self._lenient("float", "non-integer FAP values (the standard text format writes integers)")
@@ -398,7 +403,8 @@ class FapReader:
         if len(ints) == 1:
             return Viseme(self._clamp(ints[0], *VISEME_RANGE, "viseme_select1"))
         s1, s2, blend, d = ints
-        return Viseme(self._clamp(s1, *VISEME_RANGE, "viseme_select1"), self._clamp(s2, *VISEME_RANGE, "viseme_select2"),
+        return Viseme(self._clamp(s1, *VISEME_RANGE, "viseme_select1"),
+                      self._clamp(s2, *VISEME_RANGE, "viseme_select2"),
                       self._clamp(blend, *BLEND_RANGE, "viseme_blend"), d)
 
     def _expression(self, ints: list[int]) -> Expression:
@@ -451,7 +457,8 @@ class FrameFeed(FapReader):
 
 
 def _bounded_lines(fh) -> Iterator[str]:
-    """Lines of ``fh``, a line longer than MAX_LINE_CHARS cut after MAX_LINE_CHARS + 1 characters (the reader rejects it)."""
+    """Lines of ``fh``, a line longer than MAX_LINE_CHARS cut after MAX_LINE_CHARS + 1 characters (the reader
+    rejects it)."""
     if isinstance(fh, io.IOBase):
         try:
             readable = fh.readable()

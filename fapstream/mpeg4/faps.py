@@ -196,16 +196,6 @@ def fap(key: int | str) -> Fap:
     return _BY_NAME[name]
 
 
-def faps_of_kind(kind: str) -> tuple[Fap, ...]:
-    """All FAPs of one kind (LINEAR, ROTATION, ...), in number order."""
-    return tuple(f for f in FAPS if f.kind == kind)
-
-
-def group_of(number: int) -> int:
-    """FAP group (1..10) of a FAP number."""
-    return fap(number).group
-
-
 # FAP 1 viseme_select values (0 = none / silence) and FAP 2 expression_select values (0 = neutral)
 VISEMES: tuple[str, ...] = (
     "sil", "PP", "FF", "TH", "DD", "kk", "CH", "SS", "nn", "RR", "aa", "E", "ih", "oh", "ou",

@@ -139,7 +139,8 @@ def feature_point(pid: str | float) -> FeaturePoint:
 def normalise_id(pid: str | float) -> str:
     """Canonical text of a feature point id; refuses floats, which cannot tell 2.1 from 2.10."""
     if isinstance(pid, float):
-        raise KeyError(f"feature point id {pid!r} is a number; write it as text ('2.10', not 2.10) so it is not rounded")
+        raise KeyError(f"feature point id {pid!r} is a number; "
+                       "write it as text ('2.10', not 2.10) so it is not rounded")
     return str(pid).strip()
 
 

@@ -57,7 +57,8 @@ class FrameTargets:
     viseme: Viseme | None = None
     expression: Expression | None = None
     sent: np.ndarray | None = None  # (P, 3) bool: components whose FAP this very frame transmits
-    thrust: np.ndarray = field(default_factory=lambda: np.zeros(2))  # (2,) left/right eyeball thrust, +z, model units (FAPs 27-28)
+    # (2,) left/right eyeball thrust, +z, model units (FAPs 27-28)
+    thrust: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     @property
     def has_high_level(self) -> bool:
@@ -103,7 +104,8 @@ class FapToMotion:
         self._lin_p = np.array([index[f.fp] for f in lin], dtype=np.intp)
         dirs = np.array([f.direction for f in lin], dtype=float).reshape(-1, 3)
         self._lin_axis = np.abs(dirs).argmax(axis=1)
-        self._lin_scale = np.array([dirs[i, a] * fapu.unit(f.unit) for i, (f, a) in enumerate(zip(lin, self._lin_axis))])
+        self._lin_scale = np.array([dirs[i, a] * fapu.unit(f.unit)
+                                    for i, (f, a) in enumerate(zip(lin, self._lin_axis, strict=True))])
         self._pupil_scale = fapu.unit("IRISD")
         # the eyeballs move forward as rigid parts, whether or not the face maps their FPs (3.5, 3.6)
         self._thrust = np.array([n - 1 for n in THRUST_FAPS], dtype=np.intp)
@@ -114,7 +116,7 @@ class FapToMotion:
     def components(self) -> list[tuple[int, int, int, float]]:
         """(FAP number, FP row, axis, model units per FAP unit) of every linear FAP this face supports."""
         return [(int(i) + 1, int(p), int(a), float(s))
-                for i, p, a, s in zip(self._lin, self._lin_p, self._lin_axis, self._lin_scale)]
+                for i, p, a, s in zip(self._lin, self._lin_p, self._lin_axis, self._lin_scale, strict=True)]
 
     def learn(self, mask: np.ndarray) -> None:
         """Count the FAPs of a frame's mask as used (a live stream learns its FAP set as frames arrive)."""

@@ -36,7 +36,8 @@ def check_fps(fps: float, what: str = "fps") -> float:
 
 
 def output_frame_count(first: int, last: int, fps_in: float, fps_out: float, source: str | None = None) -> int:
-    """Number of output frames covering stream frames first..last (each lasting 1/fps_in); ``source`` names the file in errors."""
+    """Number of output frames covering stream frames first..last (each lasting 1/fps_in); ``source`` names
+    the file in errors."""
     fps_in = check_fps(fps_in, "stream fps")
     fps_out = check_fps(fps_out)
     # in frames of the input, exactly: frame numbers are ints of any size and a float span could overflow

@@ -24,7 +24,8 @@ from dataclasses import dataclass, field, replace
 
 from ..bank.sources import BankSpec
 from ..errors import ConfigError
-from ..render.video import output_kind
+from ..render.writers import output_kind
+from ..util.checks import failure, number
 from ..util.text import short_repr, shorten
 from ..util.yamlio import line_of, load_yaml
 from .options import OPTIONS, PlayOptions, parse_text
@@ -47,11 +48,7 @@ class _Where:
         line = line_of(self.container, self.key)
         loc = f"{self.path}:{line}" if line else self.path
         # parsers put the value they got in the message: a huge one must not make a huge line
-        return ConfigError(f"{loc}: {self.prefix}: {shorten(_one_line(message), MESSAGE_CHARS)}")
-
-
-def _one_line(text: str) -> str:
-    return text if "\n" not in text else " / ".join(p.strip() for p in text.splitlines() if p.strip())
+        return ConfigError(f"{loc}: {self.prefix}: {shorten(message, MESSAGE_CHARS)}")
 
 
 TOLERANCE_KEYS = {"pixel": (int, 0, 255), "fraction": (float, 0.0, 1.0), "mean": (float, 0.0, 255.0)}
@@ -64,34 +61,31 @@ def parse_tolerance(value, where=None) -> dict:
         for part in value.split(","):
             k, sep, v = part.partition("=")
             if not sep:
-                raise _err(where, "expected KEY=VALUE pairs such as pixel=8,fraction=0.002,mean=1, "
+                raise failure(where, "expected KEY=VALUE pairs such as pixel=8,fraction=0.002,mean=1, "
                                   f"got {short_repr(value)}")
             items[k.strip()] = v.strip()
     elif isinstance(value, dict):
         items = dict(value)
     else:
-        raise _err(where, f"expected a mapping with pixel, fraction, mean, got {short_repr(value)}")
+        raise failure(where, f"expected a mapping with pixel, fraction, mean, got {short_repr(value)}")
     out = {}
     for k, v in items.items():
         if k not in TOLERANCE_KEYS:
-            raise _err(where, f"unknown tolerance key {short_repr(k)} (expected pixel, fraction, mean)")
+            raise failure(where, f"unknown tolerance key {short_repr(k)} (expected pixel, fraction, mean)")
         kind, lo, hi = TOLERANCE_KEYS[k]
-        try:
-            if isinstance(v, bool):
-                raise ValueError
-            x = float(v)
-            if kind is int and not x.is_integer():
-                raise ValueError
-        except (TypeError, ValueError):
-            raise _err(where, f"tolerance {k}: expected a number, got {short_repr(v)}") from None
-        if not lo <= x <= hi:
-            raise _err(where, f"tolerance {k}: expected {lo}..{hi}, got {short_repr(v)}")
-        out[k] = kind(x)
+        out[k] = number(v, kind, lo, hi, _Prefixed(where, f"tolerance {k}"), text=True)
     return out
 
 
-def _err(where, message):
-    return where.error(message) if where is not None else ConfigError(message)
+class _Prefixed:
+    """A place in a message under a further name (``tolerance pixel``), for :func:`~fapstream.util.checks.number`."""
+
+    def __init__(self, where, name: str):
+        self.where, self.name = where, name
+
+    def error(self, message: str) -> ConfigError:
+        """The error of ``where`` (a YAML place, a prefix or None) for ``name: message``."""
+        return failure(self.where, f"{self.name}: {message}")
 
 
 def _resolve(path: str, base: str) -> str:
@@ -138,7 +132,8 @@ def load_config(path: str, opts: PlayOptions | None = None) -> PlayOptions:
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}:1: expected a mapping of play options")
     if "jobs" in doc:
-        raise ConfigError(f"{path}:{line_of(doc, 'jobs')}: jobs: this is a batch file; run it with `fapplay batch {path}`")
+        raise ConfigError(f"{path}:{line_of(doc, 'jobs')}: jobs: this is a batch file; "
+                          f"run it with `fapplay batch {path}`")
     base = os.path.dirname(os.path.abspath(path))
     new, _ = apply_mapping(opts or PlayOptions(), doc, path, "", base)
     return new
@@ -401,9 +396,9 @@ def _pattern_of(real: str, patterns: dict, folders: set) -> _Use | None:
     if os.path.dirname(real) not in folders:
         return None
     name = os.path.basename(real)
-    for key, number in _field_splits(real):
+    for key, digits in _field_splits(real):
         found = patterns.get(key)
-        if found is not None and key[1] + found[0] % int(number) + key[2] == name:
+        if found is not None and key[1] + found[0] % int(digits) + key[2] == name:
             return found[1]
     return None
 
@@ -442,7 +437,3 @@ def _clash(batch: Batch, use: _Use, other: _Use, real: str, reading: bool) -> Co
     return ConfigError(f"{batch.path}:{use.job.line_of(use.key)}: {use.name()}.{use.key}: {what} "
                        f"({other.key} at line {other.job.line_of(other.key)}{there}); {expected}")
 
-
-def option_fields() -> list[str]:
-    """Names of every play option (the YAML keys)."""
-    return list(OPTIONS)

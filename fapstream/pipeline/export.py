@@ -11,10 +11,10 @@ import zipfile
 
 import numpy as np
 
-from ..util.atomic import atomic_path
-from ..errors import ConfigError
 from ..bank.bank import Bank
+from ..errors import ConfigError
 from ..importers.meshio import write_obj
+from ..util.atomic import atomic_path
 
 
 def check_mesh_target(target: str) -> str:

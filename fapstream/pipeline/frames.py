@@ -24,11 +24,11 @@ import numpy as np
 
 from ..bank.bank import Bank
 from ..errors import FapstreamError
-from ..face.pose import apply_pose
 from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import FAPS
 from ..mpeg4.motion import THRUST_FAPS, FapToMotion, FrameTargets
-from ..solve.base import Solver, make_solver
+from ..solvers.base import Solver, make_solver
+from ..solvers.mesh import frame_positions
 from ..util.atomic import process_alive
 
 log = logging.getLogger(__name__)
@@ -111,7 +111,8 @@ def ignored_faps(bank: Bank, used: Iterable[int], movable: np.ndarray) -> dict[i
             out[n] = "the face has no separate eyeballs"
         elif f.kind in ("scale", "tongue_roll"):
             out[n] = "not supported by the bank's rig"
-        elif f.kind == "high_level" and not any(k.startswith("viseme" if n == 1 else "expression") for k in bank.select):
+        elif f.kind == "high_level" and not any(k.startswith("viseme" if n == 1 else "expression")
+                                                for k in bank.select):
             out[n] = "the bank has no labelled visemes/expressions"
     return out
 
@@ -176,31 +177,6 @@ def solve_into(stream: SolvedStream, bank: Bank, solver: Solver, frames: Iterabl
     finally:
         del rec
     return stream
-
-
-def solve_stream(bank: Bank, bank_path: str, solver: Solver, frames: Iterable[FapFrame], n_frames: int,
-                 records_path: str, masked: str = "zero", used: Iterable[int] | None = None,
-                 progress: Callable[[int], None] | None = None) -> SolvedStream:
-    """Solve every frame in order and write the records; ``n_frames`` is how many ``frames`` yields."""
-    stream = new_stream(bank, bank_path, solver, n_frames, records_path)
-    return solve_into(stream, bank, solver, frames, masked, used, progress)
-
-
-def frame_positions(bank: Bank, weights: np.ndarray, head: np.ndarray, eyes: np.ndarray, thrust: np.ndarray,
-                    displacement: np.ndarray | None = None) -> np.ndarray:
-    """(V, 3) float32 mesh of one solved frame: the blend of (R, K) ``weights`` (plus a solver's (V, 3)
-    ``displacement``), eye thrust (2,) along z, then the eye (2, 2) and head (3,) rotations (radians)."""
-    pos = bank.positions(np.asarray(weights), np.float32)
-    if displacement is not None:
-        pos += displacement
-    if bank.eye_vertices and np.any(thrust):
-        for side, dz in zip(("L", "R"), thrust):
-            if side in bank.eye_vertices:
-                pos[bank.eye_vertices[side], 2] += dz
-    head = np.asarray(head, float)
-    pos = apply_pose(pos, bank.head_pivot, head, np.asarray(eyes, float), bank.eye_vertices, bank.eye_centres,
-                     bank.head_follow if head.any() else None)
-    return pos.astype(np.float32)
 
 
 class SolvedFrames:

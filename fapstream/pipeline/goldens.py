@@ -25,10 +25,18 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError, FapstreamError
-from ..imagecmp import (DEFAULT_TOLERANCE, Tolerance, as_rgb, compare_images, default_failure_dir, difference_image,
-                        load_png)
+from ..imagecmp import (
+    DEFAULT_TOLERANCE,
+    Tolerance,
+    as_rgb,
+    compare_images,
+    default_failure_dir,
+    difference_image,
+    load_png,
+)
 from ..util.atomic import temporary_run_folder
 from ..util.jsonio import file_sha256, write_json
+from ..util.text import one_line
 from .options import PIXEL_OPTIONS, PlayOptions
 from .prepare import prepare, stream_range
 from .provenance import gl_platform, versions
@@ -41,9 +49,9 @@ DEFAULT_FRAME_COUNT = 3
 _FRAME_FILE = re.compile(r"^frame_(\d+)\.png$")
 
 
-def save_png(image, path) -> None:
-    """Write an (H, W, 3) uint8 image as PNG (atomically), creating its folder."""
-    from ..render.video import save_png as write_png
+def save_golden_png(image, path) -> None:
+    """Write an (H, W, 3) uint8 image as a golden PNG (atomically, most compressed), creating its folder."""
+    from ..render.writers import save_png as write_png
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     write_png(as_rgb(image), path, compress_level=9)
@@ -53,9 +61,9 @@ def load_golden(path: Path):
     """A golden PNG's pixels; FapstreamError naming the file when it is not a readable picture."""
     try:
         return load_png(path)
-    except (OSError, ValueError, SyntaxError) as e:  # PIL: UnidentifiedImageError is an OSError; bad chunks raise others
-        raise FapstreamError(f"{path}: not a readable golden PNG ({' '.join(str(e).split())[:120]}); re-create it "
-                             f"with --update") from None
+    except (OSError, ValueError, SyntaxError) as e:  # UnidentifiedImageError is an OSError; bad chunks raise others
+        raise FapstreamError(f"{path}: not a readable golden PNG ({one_line(e, 120)}); re-create it "
+                             f"with the update option") from None
 
 
 def frame_file(frame: int) -> str:
@@ -85,7 +93,8 @@ def parse_frame_list(value) -> list[int]:
 
 
 def parse_tolerance_text(value):
-    """A :class:`~fapstream.testing.Tolerance` from ``"pixel=8,fraction=0.002,mean=1"``, a mapping, an int or a Tolerance."""
+    """A :class:`~fapstream.testing.Tolerance` from ``"pixel=8,fraction=0.002,mean=1"``, a mapping, an int or a
+    Tolerance."""
     from .config import parse_tolerance
 
     if value is None:
@@ -172,7 +181,8 @@ class FrameCheck:
         if self.status == "updated":
             return f"{head} wrote {self.golden}"
         if self.status == "missing":
-            return f"{head} no golden {self.golden} (create it with --update); the render is {self.failure_images[0]}"
+            return (f"{head} no golden {self.golden} (create it with the update option); "
+                    f"the render is {self.failure_images[0]}")
         text = f"{head} {self.comparison.describe()}"
         if self.failure_images:
             stem = self.failure_images[0][: -len("-actual.png")]
@@ -317,7 +327,7 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
     tol = parse_tolerance_text(tolerance)
     info = read_golden_info(gdir)
     if not update and not gdir.is_dir():
-        raise FapstreamError(f"{gdir}: no such golden folder; create it with --update (fapplay check ... --update)")
+        raise FapstreamError(f"{gdir}: no such golden folder; create it with the update option")
     if frames is None:
         if info is not None and info.get("frames"):
             frames = info["frames"]
@@ -334,7 +344,7 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
     if update:
         gdir.mkdir(parents=True, exist_ok=True)
         for f in wanted:
-            save_png(rendered.images[f], gdir / frame_file(f))
+            save_golden_png(rendered.images[f], gdir / frame_file(f))
             results.append(FrameCheck(f, "updated", str(gdir / frame_file(f))))
         for stale in set(golden_frames_in(gdir)) - set(wanted):
             (gdir / frame_file(stale)).unlink()
@@ -346,7 +356,7 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
         stem = golden.stem
         image = rendered.images[f]
         if not golden.is_file():
-            save_png(image, fdir / f"{stem}-actual.png")
+            save_golden_png(image, fdir / f"{stem}-actual.png")
             results.append(FrameCheck(f, "missing", str(golden), None, (str(fdir / f"{stem}-actual.png"),)))
             continue
         expected = load_golden(golden)
@@ -356,9 +366,9 @@ def check_frames(fap_path: str | os.PathLike, golden_dir: str | os.PathLike, fra
             results.append(FrameCheck(f, "pass", str(golden), cmp))
             continue
         paths = tuple(str(fdir / f"{stem}-{k}.png") for k in ("actual", "expected", "diff"))
-        save_png(image, paths[0])
-        save_png(expected, paths[1])
-        save_png(difference_image(image, expected), paths[2])
+        save_golden_png(image, paths[0])
+        save_golden_png(expected, paths[1])
+        save_golden_png(difference_image(image, expected), paths[2])
         results.append(FrameCheck(f, "FAIL", str(golden), cmp, paths))
     notes = _notes(info, opts, rendered, fap_hash, str(gdir))
     return CheckResult(fap, str(gdir), results, notes, False, str(fdir), tol, time.perf_counter() - t0)

@@ -26,9 +26,10 @@ from typing import Any, Callable, Protocol
 from ..errors import ConfigError
 from ..mpeg4.fapfile import FPS_RANGE
 from ..mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
+from ..render.ffmpeg import PRESETS as X264_PRESETS
 from ..render.gl import CHOICES as GL_CHOICES
 from ..render.settings import MSAA_CHOICES, SIZE_MULTIPLE
-from ..render.video import PRESETS as X264_PRESETS
+from ..util.checks import number
 from ..util.text import short_repr
 
 __all__ = [
@@ -76,13 +77,7 @@ FieldWhere = FlagWhere  # an option given from Python is named by its field: ``s
 
 def _number(kind, lo=None, hi=None):
     def parse(value, where):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if ok and kind is int:
-            ok = float(value).is_integer()
-        if not ok or (lo is not None and value < lo) or (hi is not None and value > hi):
-            rng = f" in {lo}..{hi}" if lo is not None and hi is not None else f" >= {lo}" if lo is not None else ""
-            raise where.error(f"expected {'a whole number' if kind is int else 'a number'}{rng}, got {short_repr(value)}")
-        return kind(value)
+        return number(value, kind, lo, hi, where)
     return parse
 
 
@@ -126,7 +121,7 @@ def _workers(value, where):
 
 
 def _solver(value, where):
-    from ..solve.base import solver_names
+    from ..solvers.base import solver_names
 
     return _choice(solver_names())(value, where)
 
@@ -312,7 +307,8 @@ class PlayOptions:
     masked: str = option(DEFAULT_MASKED, _choice(MASKED_POLICIES), group=FACE, pixels=True, text=str,
                          help=f"what a FAP masked off in a frame means: {', '.join(MASKED_POLICIES)} [zero]",
                          doc=" | ".join(MASKED_POLICIES))
-    fps: float | None = option(None, _optional(_number(float, MIN_FPS, MAX_FPS)), group=TIMING, pixels=True, metavar="FPS",
+    fps: float | None = option(None, _optional(_number(float, MIN_FPS, MAX_FPS)), group=TIMING, pixels=True,
+                               metavar="FPS",
                                help="output frame rate; the stream is resampled by interpolating FAP values "
                                     "[the stream's]",
                                doc="output frame rate", yaml_default="the stream's")
@@ -369,8 +365,8 @@ class PlayOptions:
         for name, opt in OPTIONS.items():
             values[name] = opt.parse(getattr(self, name), FieldWhere(name))
         if not values["video"] and not values["export_meshes"]:
-            raise ConfigError("nothing to write: no video and no --export-meshes")
-        from ..solve.base import check_solver_options
+            raise ConfigError("nothing to write: the video option is off and no export_meshes target is given")
+        from ..solvers.base import check_solver_options
 
         try:  # each solver declares its own options (Solver.params): checked here, whatever front end set them
             values["solver_options"] = check_solver_options(values["solver"], values["solver_options"])
@@ -395,7 +391,8 @@ RESUME_IGNORES = tuple(n for n, o in OPTIONS.items() if not o.output)
 
 def add_flags(parser: argparse.ArgumentParser, command: str = "play") -> None:
     """Add the play options' flags to ``parser``: every option (``play``), the pixel options (``check``), the
-    machine settings (``batch``) or the face, solver and picture options (``serve``, ``say``, ``lipsync``). Defaults are None so that a flag not given leaves a config file's value."""
+    machine settings (``batch``) or the face, solver and picture options (``serve``, ``say``, ``lipsync``).
+    Defaults are None so that a flag not given leaves a config file's value."""
     groups: dict[str, argparse._ArgumentGroup] = {}
     for name, opt in OPTIONS.items():
         flag = _flag_for(opt, command)

@@ -1,12 +1,14 @@
 """Outputs chosen by extension, from one table.
 
 Each kind of output the player writes is an :class:`Output` registered for its extensions with
-:func:`register`: it checks a target before anything is solved (:meth:`Output.check`), says how many
-render processes it will start (:meth:`Output.workers`, so the player writes the bank file for them
-only when needed), and writes the solved frames (:meth:`Output.write`). Rendered outputs (``.mp4``
-and the other video containers, ``.gif``, ``.png`` — one frame, or a contact sheet of a clip — and
-``%04d.png`` sequences) share one handler over :func:`fapstream.render.render_clip`; exporters that
-write no pixels (an animated ``.glb``) register their own.
+:func:`register`: it checks a target before anything is solved (:meth:`Output.check`, whose result
+:func:`~fapstream.pipeline.prepare.prepare` keeps with the handler), says how many render processes it will
+start (:meth:`Output.workers`, so the player writes the bank file for them only when needed), and writes the
+solved frames (:meth:`Output.write`). Rendered outputs (the kinds of :data:`fapstream.render.writers.KINDS`:
+``.mp4`` and the other video containers, ``.gif``, ``.png`` — one frame, or a contact sheet of a clip — and
+``%04d.png`` sequences) share one handler over :func:`fapstream.render.render_clip`, checked by
+:func:`fapstream.render.writers.check_target`; exporters that write no pixels (an animated ``.glb``) register
+their own.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..gltf import GLTF_SUFFIXES
+from ..render.writers import SUFFIXES, audio_needs_video, check_target, output_kind, unknown_kind
 from ..util.atomic import check_writable_folder
 
 
@@ -29,9 +32,11 @@ class Output:
     # whether frames may carry the residual step's smooth field (a per-frame displacement beyond bank weights)
     carries_field = True
 
-    def check(self, path: str, n_frames: int, prepared) -> None:
-        """Raise now (a one-line FapstreamError) if ``path`` cannot be written for this play."""
+    def check(self, path: str, n_frames: int, prepared):
+        """Raise now (a one-line FapstreamError) if ``path`` cannot be written for this play; return what
+        :meth:`write` needs of the check (``Prepared.target``), or None."""
         check_writable_folder(path)
+        return None
 
     def check_prepared(self, path: str, prepared) -> None:
         """Raise now if the loaded bank or the solver cannot make this output (after :meth:`check`)."""
@@ -50,35 +55,30 @@ class RenderedOutput(Output):
 
     name = "rendered"
 
-    def check(self, path: str, n_frames: int, prepared) -> None:
-        """The folder, the kind, and the encoder the kind needs."""
-        super().check(path, n_frames, prepared)
-        from ..render.video import check_encoder, check_video_options, output_kind
-
-        kind = output_kind(path)
-        if kind in ENCODERS:
-            check_encoder(ENCODERS[kind])
-        if kind == "video":
-            check_video_options(prepared.options.crf, prepared.options.preset)
-        elif prepared.options.audio is not None:
-            raise ConfigError(f"output {path}: audio needs a video output")
-        if prepared.options.weights_only:
-            raise ConfigError(f"output {path}: --weights-only makes a .glb or .gltf animation; a rendered output "
-                              "needs the mesh")
+    def check(self, path: str, n_frames: int, prepared):
+        """The target as render_clip checks it (kind, folder, encoder, x264 options, audio); returns its
+        :class:`~fapstream.render.writers.Target`."""
+        o = prepared.options
+        target = check_target(path, audio=o.audio, crf=o.crf, preset=o.preset)
+        if o.weights_only:
+            raise ConfigError(f"output {path}: the weights_only option makes a .glb or .gltf animation; a rendered "
+                              "output needs the mesh")
+        return target
 
     def workers(self, path: str, n_frames: int, requested: int | None) -> int:
         """The processes render_clip starts (the same rule it applies); this process renders the first range."""
         from ..render.clip import resolve_workers
-        from ..render.video import output_kind
 
         return resolve_workers(requested, n_frames, output_kind(path))
 
     def write(self, prepared, source, path: str, progress: Callable[[int], None] | None = None) -> int:
-        """Render every frame into ``path``."""
+        """Render every frame into ``path`` (the target prepare checked, if it is that one)."""
         from ..render.clip import render_clip
 
         b, o = prepared.bank, prepared.options
-        res = render_clip(source, b.faces, b.neutral, b.face_part, b.part_names, prepared.settings, path,
+        target = prepared.target
+        output = target if target is not None and target.path == path else path
+        res = render_clip(source, b.faces, b.neutral, b.face_part, b.part_names, prepared.settings, output,
                           fps=prepared.fps, workers=o.workers, audio=o.audio, progress=progress, crf=o.crf,
                           preset=o.preset, frame_vertices=prepared.framing)
         return res.workers
@@ -91,8 +91,6 @@ class PngOutput(RenderedOutput):
     name = "png"
 
     def _sheet(self, path: str, n_frames: int) -> bool:
-        from ..render.video import output_kind
-
         return output_kind(path) == "png" and n_frames > 1
 
     def workers(self, path: str, n_frames: int, requested: int | None) -> int:
@@ -126,7 +124,7 @@ class GltfOutput(Output):
     def check(self, path: str, n_frames: int, prepared) -> None:
         """The folder, and options that need pixels or a displacement field glTF cannot carry."""
         super().check(path, n_frames, prepared)
-        from ..solve.base import SOLVERS
+        from ..solvers.base import SOLVERS
 
         o = prepared.options
         if SOLVERS[o.solver].adds_displacement:
@@ -136,7 +134,7 @@ class GltfOutput(Output):
             raise ConfigError(f"output {path}: residual=full adds a smooth field per frame that glTF morph weights "
                               "cannot carry; use residual=auto (the bank-span step, in weights) or residual=bank")
         if o.audio is not None:
-            raise ConfigError(f"output {path}: audio needs a video output")
+            raise audio_needs_video(path)
 
     def check_prepared(self, path: str, prepared) -> None:
         """The bank has targets to export, in a layout the solver's weights play on."""
@@ -170,8 +168,6 @@ class GltfOutput(Output):
         return 0
 
 
-ENCODERS = {"video": "libx264", "gif": "gif"}  # output kind -> the ffmpeg encoder it needs
-
 OUTPUTS: dict[str, Output] = {}
 
 
@@ -182,24 +178,16 @@ def register(suffixes: tuple[str, ...], handler: Output) -> Output:
     return handler
 
 
-def _register_rendered() -> None:
-    from ..render.video import KINDS
-
-    register(tuple(k for k in KINDS if k != ".png"), RenderedOutput())
-    register((".png",), PngOutput())
-
-
-_register_rendered()
+register(tuple(s for s, kind in SUFFIXES.items() if kind != "png"), RenderedOutput())
+register(tuple(s for s, kind in SUFFIXES.items() if kind == "png"), PngOutput())
 register(GLTF_SUFFIXES, GltfOutput())
 
 
 def output_for(path: str | os.PathLike) -> Output:
     """The output handler of ``path`` by its extension; ConfigError listing the known ones."""
     path = os.fspath(path)
-    ext = os.path.splitext(path)[1].lower()
-    handler = OUTPUTS.get(ext)
+    handler = OUTPUTS.get(os.path.splitext(path)[1].lower())
     if handler is None:
-        raise ConfigError(f"output {path}: unknown kind {ext or '(no extension)'}; use one of "
-                          f"{', '.join(sorted(OUTPUTS))} or a PNG pattern like frames/f_%04d.png")
+        raise unknown_kind(path, OUTPUTS)
     return handler
 

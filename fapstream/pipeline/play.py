@@ -4,9 +4,10 @@ Everything that can be checked (input file, bank, size, output folder, codec, au
 before the first frame is solved (:func:`~fapstream.pipeline.prepare.prepare`). Frames are solved in
 a background thread into a compact record file (:mod:`fapstream.pipeline.frames`) while render
 processes start: they open their GL context, load the bank and compile shaders during the solve, then
-render each frame as soon as it is solved. A render in this process alone solves first. Every output is written to a temporary name and
-renamed at the end, so a failed or interrupted play leaves nothing at the target path; a JSON
-manifest beside the output records what was done (:mod:`fapstream.pipeline.provenance`).
+render each frame as soon as it is solved. A render in this process alone solves first. Every output
+is written to a temporary name and renamed at the end, so a failed or interrupted play leaves nothing
+at the target path; a JSON manifest beside the output records what was done
+(:mod:`fapstream.pipeline.provenance`).
 """
 
 from __future__ import annotations
@@ -25,8 +26,7 @@ from ..util.atomic import check_writable_folder, temporary_run_folder
 from ..util.jsonio import write_json
 from .frames import FAILED
 from .options import PlayOptions
-from .outputs import output_for
-from .prepare import Prepared, prepare, report_warnings
+from .prepare import Prepared, prepare_checked, report_warnings
 from .provenance import manifest_path_for, play_manifest
 
 __all__ = ["PlayOptions", "PlayResult", "play", "run_prepared"]
@@ -93,22 +93,24 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
     """Play a .fap file into ``output`` (kind by extension, see :mod:`~fapstream.pipeline.outputs`) and/or
     exported meshes. ``progress(phase, done, total)`` is called as frames are solved ("solve") and
     rendered ("render"; "write" for outputs that render nothing)."""
+    t0 = time.perf_counter()
     opts = (options or PlayOptions()).check()
     output = None if output is None or not opts.video else os.fspath(output)
     if opts.video and output is None:
-        raise ConfigError("no output given (-o clip.mp4), and video is on")
-    t0 = time.perf_counter()
-    prepared = prepare(fap_path, opts, bank=bank, output=output)
+        raise ConfigError("no output given, and the video option is on")
+    prepared = prepare_checked(fap_path, opts, bank=bank, output=output)
     report_warnings(prepared)
     return run_prepared(prepared, output, progress, t0)
 
 
 def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: float | None = None) -> PlayResult:
-    """Solve and write a prepared play (its output, exported meshes, manifest)."""
+    """Solve and write a prepared play (its output, the one :func:`prepare` checked; exported meshes; manifest)."""
     t0 = time.perf_counter() if t0 is None else t0
     opts, n = prepared.options, prepared.n
     timings = {"prepare": prepared.seconds}
-    handler = output_for(output) if output is not None else None
+    if output != prepared.output:
+        raise ConfigError(f"output {output}: not the output the play was prepared for ({prepared.output})")
+    handler = prepared.handler
     lock = threading.Lock()  # the solve thread and the render both report progress
 
     def report(phase):

@@ -1,11 +1,11 @@
 """Preparing a play: everything that can be checked, checked before any frame is solved.
 
 :func:`prepare` reads the stream's summary (one streaming pass that validates the whole file), fixes
-the output frame rate and range, checks the outputs (folder, kind, codec, audio), loads the bank,
-makes the solver and the render settings, and returns a :class:`Prepared`: what ``play``, golden
-checks, batch jobs and (later) the live server and exporters build on. :meth:`Prepared.solve` solves
-the chosen frames into a :class:`~fapstream.pipeline.frames.SolvedStream`; :meth:`Prepared.source`
-reads solved frames back as meshes.
+the output frame rate and range, checks the outputs (folder, kind, codec, audio: the output handler's
+check, kept with the handler), loads the bank, makes the solver and the render settings, and returns a
+:class:`Prepared`: what ``play``, golden checks, batch jobs and (later) the live server and exporters
+build on. :meth:`Prepared.solve` solves the chosen frames into a
+:class:`~fapstream.pipeline.frames.SolvedStream`; :meth:`Prepared.source` reads solved frames back as meshes.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from ..mpeg4.faps import FAPS
 from ..mpeg4.info import FapInfo, fap_info
 from ..mpeg4.timeline import output_frame_count, resample
 from ..render.settings import CameraSettings, RenderSettings
-from ..solve.base import Solver, make_solver
+from ..solvers.base import Solver, make_solver
 from ..util.atomic import check_writable_folder
 from .frames import SolvedFrames, SolvedStream, ignored_faps, new_stream, solve_into
 from .options import PlayOptions
@@ -110,6 +110,9 @@ class Prepared:
     framing: np.ndarray | None
     ignored: dict  # FAP number -> why this face cannot show it
     seconds: float = 0.0
+    output: str | None = None  # the output checked
+    handler: object | None = None  # its handler, a fapstream.pipeline.outputs.Output
+    target: object | None = None  # what the handler's check returned (a rendered output's render.writers.Target)
 
     @property
     def n(self) -> int:
@@ -156,24 +159,29 @@ class Prepared:
 
 def prepare(fap_path: str | os.PathLike, options: PlayOptions | None = None, bank: Bank | None = None,
             output: str | None = None, render: bool | None = None) -> Prepared:
-    """Check options, the stream and ``output`` (kind, folder, codec), load the bank, make the solver and (when
-    rendering: ``render``, default whether there is an output) the render settings."""
+    """Check options, the stream and ``output`` (kind, folder, codec, audio), load the bank, make the solver and
+    (when rendering: ``render``, default whether there is an output) the render settings."""
+    return prepare_checked(fap_path, (options or PlayOptions()).check(), bank, output, render)
+
+
+def prepare_checked(fap_path: str | os.PathLike, opts: PlayOptions, bank: Bank | None = None,
+                    output: str | None = None, render: bool | None = None) -> Prepared:
+    """:func:`prepare` for options :meth:`PlayOptions.check` returned (a play checks them itself first)."""
     t0 = time.perf_counter()
-    opts = (options or PlayOptions()).check()
     fap = os.fspath(fap_path)
+    output = None if output is None else os.fspath(output)
     render = output is not None if render is None else render
     start, end, info = stream_range(fap, opts)
     fps = output_fps(opts, info)
     from .outputs import output_for
 
-    if output is not None:
-        output_for(output).check(output, end - start, _Checking(opts))
-    if opts.audio is not None:
-        if not os.path.isfile(opts.audio):
-            raise FapstreamError(f"{opts.audio}: no such audio file")
-        from ..render.video import check_audio
+    handler = output_for(output) if output is not None else None
+    # the handler's check covers the audio of a rendered output (probed once, there)
+    target = handler.check(output, end - start, _Checking(opts)) if handler is not None else None
+    if opts.audio is not None and handler is None:
+        from ..render.ffmpeg import check_audio
 
-        check_audio(opts.audio)
+        check_audio(opts.audio)  # nothing to mux it into, but a track that cannot be read is reported all the same
     if opts.export_meshes:
         check_writable_folder(opts.export_meshes)
         from .export import check_mesh_target
@@ -181,14 +189,14 @@ def prepare(fap_path: str | os.PathLike, options: PlayOptions | None = None, ban
         check_mesh_target(opts.export_meshes)
     label = opts.bank if bank is None else f"(in memory) {bank.name}"
     bank = bank if bank is not None else load_bank(opts.bank)
-    fields = output_for(output).carries_field if output is not None else True
+    fields = handler.carries_field if handler is not None else True
     solver = make_solver(opts.solver, bank, seed=opts.seed, fields=fields, **opts.solver_options)
     settings = render_settings(opts) if render else None
     skipped = ignored_faps(bank, info.faps_used, solver.movable)
     prepared = Prepared(fap, opts, info, fps, start, end, bank, label, solver, settings, framing_vertices(bank),
-                        skipped)
-    if output is not None:
-        output_for(output).check_prepared(output, prepared)
+                        skipped, output=output, handler=handler, target=target)
+    if handler is not None:
+        handler.check_prepared(output, prepared)
     prepared.seconds = time.perf_counter() - t0
     return prepared
 

@@ -30,15 +30,12 @@ def versions() -> dict:
                 break
             except metadata.PackageNotFoundError:
                 continue
-    try:
-        import subprocess
+    from ..render.ffmpeg import ffmpeg_version
 
-        from ..render.video import ffmpeg_exe
-
-        first = subprocess.run([ffmpeg_exe(), "-version"], capture_output=True, text=True, timeout=10).stdout
-        out["ffmpeg"] = first.split("\n", 1)[0].split(" ")[2]
-    except Exception:  # no ffmpeg is not this function's problem; rendering reports it
-        pass
+    # from the banner of the launch that listed the encoders (one launch per process, shared with the render)
+    version = ffmpeg_version()
+    if version is not None:  # no ffmpeg is not this function's problem; rendering reports it
+        out["ffmpeg"] = version
     return out
 
 

@@ -3,7 +3,7 @@
     from fapstream.render import Renderer, RenderSettings, open_writer, render_clip
 
     with Renderer(faces, neutral, face_part, part_names, RenderSettings(width=640, height=480)) as r, \
-            open_writer("out.mp4", fps=25, size=(640, 480), audio="speech.wav") as video:
+            open_writer("out.mp4", fps=25, size=(640, 480), audio="speech.wav", frames=len(frames)) as video:
         for positions in frames:              # (V, 3) each
             video.append(r.render(positions))  # (480, 640, 3) uint8
 
@@ -17,8 +17,10 @@ Logs go to the ``fapstream.render`` logger.
 May import: :mod:`fapstream.errors` and :mod:`fapstream.util` only: the renderer knows meshes, not faces.
 """
 
+from ..util.lazy import lazy_exports
+
 # submodules load when a name is first used, so importing one piece (the GL choices, the settings) does not
-# import the renderer, its sparse normals and the writers
+# import the renderer, its sparse normals and the writers. ffmpeg is launched through :mod:`.ffmpeg` only.
 _EXPORTS = {
     'ArraySource': 'clip',
     'CameraSettings': 'settings',
@@ -26,43 +28,32 @@ _EXPORTS = {
     'ClipResult': 'clip',
     'DEFAULT_MATERIALS': 'materials',
     'FrameSource': 'clip',
-    'FrameWriter': 'video',
+    'FrameWriter': 'writers',
     'Material': 'materials',
-    'MediaInfo': 'video',
     'RenderSettings': 'settings',
     'Renderer': 'renderer',
+    'Target': 'writers',
     'VertexNormals': 'normals',
     'check_size': 'settings',
+    'check_target': 'writers',
     'material_for': 'materials',
-    'open_writer': 'video',
-    'probe_media': 'video',
-    'read_video_frames': 'video',
+    'open_writer': 'writers',
     'render_clip': 'clip',
     'resolve_camera': 'camera',
     'resolve_platform': 'gl',
     'resolve_workers': 'clip',
-    'save_png': 'video',
+    'save_png': 'writers',
     'select_platform': 'gl',
     'selected_platform': 'gl',
 }
 
 
-
-def __getattr__(name: str):
-    """The exported name, imported from its submodule on first use."""
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
-
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value
-    return value
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 
 __all__ = [
     "ArraySource", "CameraSettings", "CameraView", "ClipResult", "DEFAULT_MATERIALS", "FrameSource", "FrameWriter",
-    "Material", "MediaInfo", "RenderSettings", "Renderer", "VertexNormals", "check_size", "material_for",
-    "open_writer", "probe_media", "read_video_frames", "render_clip", "resolve_camera", "resolve_platform",
-    "resolve_workers", "save_png", "select_platform", "selected_platform",
+    "Material", "RenderSettings", "Renderer", "Target", "VertexNormals", "check_size", "check_target",
+    "material_for", "open_writer", "render_clip", "resolve_camera", "resolve_platform", "resolve_workers",
+    "save_png", "select_platform", "selected_platform",
 ]

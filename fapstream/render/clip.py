@@ -16,14 +16,12 @@ A script that calls :func:`render_clip` with workers must guard its entry point 
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
 import shutil
 import signal
-import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -31,18 +29,18 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from ..util.atomic import atomic_path, check_writable_folder, run_folder
 from ..errors import ConfigError, RenderError
+from ..util.atomic import atomic_path, run_folder
+from ..util.signals import Orphaned, check_parent, exit_on_sigterm, terminate_raises, terminated_by
 from . import gl
-from .settings import RenderSettings, check_size
-from .video import (PngSequenceWriter, check_audio, check_encoder, check_video_options, finish_video, fps_fraction,
-                    open_writer, output_kind)
+from .ffmpeg import finish_video, fps_fraction
+from .settings import RenderSettings
+from .writers import PngSequenceWriter, Target, check_target, open_writer
 
 log = logging.getLogger("fapstream.render")
 
-# Below this many frames per process, starting a worker (interpreter, numpy, pyrender, GL context: 1-1.5 s
-# of CPU here) costs more than it saves. Measured with scripts/bench_render.py on 2 cores (20k triangles,
-# 640x480): two processes beat one by 10-20% on 1200-frame clips and lost on 300-frame clips.
+# Below this many frames per process, starting a worker (interpreter, numpy, pyrender, GL context) costs more
+# than it saves: chosen from scripts/bench_render.py (README, "Speed and memory").
 MIN_FRAMES_PER_WORKER = 400
 SINGLE_STREAM = ("gif", "png")  # output kinds encoded as one stream (or one picture): one render process
 
@@ -113,49 +111,27 @@ def resolve_workers(workers: int | None, n_frames: int, kind: str) -> int:
 def split_range(n: int, parts: int) -> list[range]:
     """``parts`` contiguous, nearly equal ranges covering 0..n-1."""
     bounds = np.linspace(0, n, parts + 1).round().astype(int)
-    return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
-
-
-@contextlib.contextmanager
-def terminate_raises():
-    """Turn SIGTERM into SystemExit while rendering, so cleanup runs (main thread, default handler only)."""
-    installed = False
-    if threading.current_thread() is threading.main_thread() and signal.getsignal(signal.SIGTERM) == signal.SIG_DFL:
-        signal.signal(signal.SIGTERM, _exit_on_signal)
-        installed = True
-    try:
-        yield
-    finally:
-        if installed:
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
 
 
 def render_clip(source: FrameSource, faces: np.ndarray, neutral: np.ndarray, face_part: np.ndarray | None = None,
                 part_names: tuple[str, ...] = ("skin",), settings: RenderSettings | None = None,
-                output: str | os.PathLike = "out.mp4", fps=25, workers: int | None = 1,
+                output: str | os.PathLike | Target = "out.mp4", fps=25, workers: int | None = 1,
                 audio: str | os.PathLike | None = None, progress: Callable[[int], None] | None = None,
                 crf: int = 18, preset: str = "veryfast", frame_vertices: np.ndarray | None = None) -> ClipResult:
     """Render every frame of ``source`` and write ``output`` (kind by extension, see :func:`open_writer`).
 
     ``workers``: processes to render with (1 = in this process; None or 0 = auto). ``progress(done)`` is
     called in this process with the number of frames finished. Everything that can be checked (settings,
-    size, output folder, codec, audio) is checked before the first frame is rendered.
+    size, output folder, codec, audio: :func:`~fapstream.render.writers.check_target`) is checked before the
+    first frame is rendered; an ``output`` given as a :class:`~fapstream.render.writers.Target` was checked
+    already and carries its audio, ``crf`` and ``preset``.
     """
     t0 = time.perf_counter()
     settings = (settings or RenderSettings()).check()
-    output = os.fspath(output)
-    kind = output_kind(output)
-    check_size(*settings.size)
     rate = fps_fraction(fps)
-    check_writable_folder(output)
-    if kind == "video":
-        check_video_options(crf, preset)
-        check_encoder("libx264")
-    if audio is not None:
-        if kind != "video":
-            raise ConfigError(f"output {output}: audio needs a video output")
-        audio = os.fspath(audio)
-        check_audio(audio)
+    target = output if isinstance(output, Target) else check_target(output, audio=audio, crf=crf, preset=preset)
+    output, kind, audio = target.path, target.kind, target.audio
     n = len(source)
     if n <= 0:
         raise ConfigError("the clip has no frames")
@@ -166,15 +142,15 @@ def render_clip(source: FrameSource, faces: np.ndarray, neutral: np.ndarray, fac
     with terminate_raises():
         try:
             if n_workers == 1:
-                _render_serial(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
-                               progress, crf, preset, frame_vertices)
+                _render_serial(source, faces, neutral, face_part, part_names, settings, target, rate, progress,
+                               frame_vertices)
             else:
                 _render_parallel(source, faces, neutral, face_part, part_names, settings, output, rate, audio,
-                                 progress, crf, preset, frame_vertices, kind, n_workers)
+                                 progress, target.crf, target.preset, frame_vertices, kind, n_workers)
         except BaseException as e:
             # a terminated render exits as terminated, even if some cleanup step failed on the way out
-            if _terminated and not isinstance(e, SystemExit):
-                raise SystemExit(128 + _terminated[-1]) from e
+            if terminated_by() is not None and not isinstance(e, SystemExit):
+                raise SystemExit(128 + terminated_by()) from e
             raise
     result = ClipResult(output, n, n_workers, time.perf_counter() - t0)
     log.info("rendered %s: %d frames with %d worker(s) in %.1f s (%.1f frames/s)", output, n, n_workers,
@@ -182,11 +158,11 @@ def render_clip(source: FrameSource, faces: np.ndarray, neutral: np.ndarray, fac
     return result
 
 
-def _render_serial(source, faces, neutral, face_part, part_names, settings, output, rate, audio, progress, crf,
-                   preset, frame_vertices) -> None:
+def _render_serial(source, faces, neutral, face_part, part_names, settings, target, rate, progress,
+                   frame_vertices) -> None:
     from .renderer import Renderer
 
-    with open_writer(output, rate, settings.size, audio=audio, crf=crf, preset=preset) as writer:
+    with open_writer(target, rate, settings.size, frames=len(source)) as writer:
         with Renderer(faces, neutral, face_part, part_names, settings, frame_vertices) as renderer:
             for i in range(len(source)):
                 writer.append(renderer.render(source.positions(i)))
@@ -225,20 +201,6 @@ class _Job:
     preset: str
     parent_pid: int
     rasterizer_threads: int  # llvmpipe threads for this process (LP_NUM_THREADS), unless the user set it
-
-
-class _Orphaned(Exception):
-    """A worker's parent process has gone away."""
-
-
-_terminated: list[int] = []  # the signal that stopped this process's render, if any
-
-
-def _exit_on_signal(signum, frame):
-    # once: a second SIGTERM during cleanup must not interrupt the cleanup
-    signal.signal(signum, signal.SIG_IGN)
-    _terminated.append(signum)
-    raise SystemExit(128 + signum)
 
 
 def _next_frame(table, slot: int) -> int | None:
@@ -280,7 +242,9 @@ def _render_ranges(job: _Job, table, after_frame: Callable[[], None], on_segment
             start = i
             if job.kind == "video":
                 path = os.path.join(job.folder, f"segment-{start:08d}{job.ext}")
-                writer = open_writer(path, job.fps, job.settings.size, crf=job.crf, preset=job.preset)
+                # the parent checked the output (encoder, options): a segment is opened as it is
+                writer = open_writer(Target(path, "video", crf=job.crf, preset=job.preset), job.fps,
+                                     job.settings.size)
             else:
                 path = os.path.join(job.folder, f"segment-{start:08d}")
                 os.mkdir(path)
@@ -297,15 +261,14 @@ def _render_ranges(job: _Job, table, after_frame: Callable[[], None], on_segment
 
 def _worker_main(job: _Job, table, messages) -> None:
     """Worker process entry: render claimed ranges; report progress, segments and the outcome on ``messages``."""
-    signal.signal(signal.SIGTERM, _exit_on_signal)
+    exit_on_sigterm()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle; it stops the workers
     done = [0]
     last = [time.monotonic()]
 
     def after_frame():
         done[0] += 1
-        if os.getppid() != job.parent_pid:
-            raise _Orphaned()
+        check_parent(job.parent_pid)
         now = time.monotonic()
         if now - last[0] > 0.1:
             messages.put(("progress", job.slot, done[0]))
@@ -319,17 +282,17 @@ def _worker_main(job: _Job, table, messages) -> None:
         os.environ.setdefault("LP_NUM_THREADS", str(job.rasterizer_threads))
         _render_ranges(job, table, after_frame, on_segment)
         messages.put(("done", job.slot, done[0]))
-    except _Orphaned:
+    except Orphaned:
         # the parent was killed and cannot clean up: remove the shared segment folder (writers removed their
         # partial files on the way out) and stop
         shutil.rmtree(job.folder, ignore_errors=True)
-        raise SystemExit(1)
+        raise SystemExit(1) from None
     except BaseException as e:
         try:
             messages.put(("error", job.slot, f"{type(e).__name__}: {e}", traceback.format_exc()))
         except Exception:
             pass
-        raise SystemExit(1)
+        raise SystemExit(1) from None
 
 
 class _Tracker:
@@ -418,12 +381,12 @@ def _render_parallel(source, faces, neutral, face_part, part_names, settings, ou
             try:
                 msg = messages.get(timeout=0.25)
             except queue_mod.Empty:
-                for slot, p in zip(spawned, procs):
+                for slot, p in zip(spawned, procs, strict=True):
                     if slot not in tracker.finished and not p.is_alive():
                         # a worker can exit right after its last message; read what is left before judging
                         tracker.drain(messages, timeout=0.05)
                         if slot not in tracker.finished:
-                            raise RenderError(f"render worker {slot} died with exit code {p.exitcode}")
+                            raise RenderError(f"render worker {slot} died with exit code {p.exitcode}") from None
                 continue
             tracker.handle(msg)
         for p in procs:

@@ -214,7 +214,7 @@ class Renderer:
             self._flags |= pyrender.RenderFlags.SKIP_CULL_FACES
         # the first render puts the primitives into GL; after that only their vertex buffers are rewritten
         renderer.render(scene, self._flags)
-        for part, prim in zip(self._parts, primitives):
+        for part, prim in zip(self._parts, primitives, strict=True):
             part.buffer_id = prim._buffers[0]  # pyrender's interleaved position+normal VBO
         log.info("renderer ready: %s, %s, %dx%d, msaa %s, %d vertices, %d triangles in %d parts (%.2f s)",
                  self._platform, info["renderer"], w, h, s.msaa or "off", self.n_vertices, self.n_faces,

@@ -41,7 +41,10 @@ class CameraSettings:
     margin: float = 1.12  # auto framing leaves this factor of room around the framed vertices
 
     def check(self) -> "CameraSettings":
-        """Validate values; raise :class:`ConfigError` naming the field."""
+        """Validate values, once (the settings are frozen: a later call returns at once); raise
+        :class:`ConfigError` naming the field."""
+        if _checked(self):
+            return self
         if not 1.0 <= float(self.fov_deg) <= 150.0:
             raise ConfigError(f"render.camera.fov_deg: {self.fov_deg} must be between 1 and 150 degrees")
         if not -89.0 <= float(self.pitch_deg) <= 89.0:
@@ -52,7 +55,7 @@ class CameraSettings:
             raise ConfigError(f"render.camera.target: {self.target!r} must be (x, y, z)")
         if not float(self.margin) >= 1.0:
             raise ConfigError(f"render.camera.margin: {self.margin} must be at least 1")
-        return self
+        return _mark_checked(self)
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,10 @@ class RenderSettings:
         return replace(self, **changes)
 
     def check(self) -> "RenderSettings":
-        """Validate every field; raise :class:`ConfigError` naming the first wrong one."""
+        """Validate every field, once (the settings are frozen: the play, the clip and the renderer each ask, a
+        later call returns at once); raise :class:`ConfigError` naming the first wrong one."""
+        if _checked(self):
+            return self
         check_size(self.width, self.height)
         if str(self.gl).lower() not in GL_CHOICES:
             raise ConfigError(f"render.gl: {self.gl!r} is not a GL platform; choose one of {', '.join(GL_CHOICES)}")
@@ -104,4 +110,14 @@ class RenderSettings:
         if not isinstance(self.camera, CameraSettings):
             raise ConfigError(f"render.camera must be CameraSettings, got {type(self.camera).__name__}")
         self.camera.check()
-        return self
+        return _mark_checked(self)
+
+
+def _checked(settings) -> bool:
+    return settings.__dict__.get("_checked", False)
+
+
+def _mark_checked(settings):
+    """Remember on a frozen settings object that it passed its check (a copy made by ``replace`` is new)."""
+    object.__setattr__(settings, "_checked", True)
+    return settings

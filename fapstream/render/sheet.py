@@ -24,7 +24,7 @@ def tile(images: list[np.ndarray], labels: list[str], columns: int = 4, label_he
     rows = -(-len(images) // cols)
     sheet = Image.new("RGB", (cols * w, rows * (h + label_height)), background)
     draw = ImageDraw.Draw(sheet)
-    for i, (img, label) in enumerate(zip(images, labels)):
+    for i, (img, label) in enumerate(zip(images, labels, strict=True)):
         x, y = (i % cols) * w, (i // cols) * (h + label_height)
         sheet.paste(Image.fromarray(np.asarray(img)), (x, y))
         draw.text((x + 6, y + h + 3), label, fill=(235, 235, 235))

@@ -193,7 +193,7 @@ def _dominance(base: tuple[float, float, float],
     arrays = [np.full(N_PARAMS, float(x)) for x in base]
     for names, values in groups.values():
         idx = [PARAM_INDEX[n] for n in names]
-        for arr, x in zip(arrays, values):
+        for arr, x in zip(arrays, values, strict=True):
             arr[idx] = x
     for arr in arrays:
         arr.setflags(write=False)

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..errors import ConfigError, FapstreamError
 from ..util.atomic import atomic_path
+from ..util.optional import install_hint, require
 from .timing import Phone
 
 MAX_TEXT = 10_000  # characters; about ten minutes of speech at the default rate
@@ -42,7 +43,7 @@ RATE_WPM = (80, 450)  # espeakRATE_MINIMUM, espeakRATE_MAXIMUM in speak_lib.h
 SILENCE = "_"  # espeak-ng's own pause symbol; every pause ("_", "_:", "_!", ...) is reported as this
 _STRESS = "',%="  # stress marks espeak-ng prefixes to a phoneme's mnemonic; they are not part of the phoneme
 _VOICE_NAME = re.compile(r"[A-Za-z0-9_()/ .-]{1,80}(\+[A-Za-z0-9_-]{1,40})?")
-_INSTALL = "pip install 'fapstream[speech]'"
+_INSTALL = install_hint("speech")
 
 # event types (espeak_EVENT_TYPE in speak_lib.h)
 _WORD, _PHONEME = 1, 7
@@ -172,11 +173,7 @@ reply({"status": status, "rate": rate, "events": events, "bytes": len(audio)}, a
 
 def _paths() -> tuple[str, str]:
     """The library and data paths from espeakng_loader, or a one-line error with the install command."""
-    try:
-        import espeakng_loader
-    except ImportError:
-        raise FapstreamError(f"speech synthesis needs espeak-ng (espeakng-loader), which is not installed: "
-                             f"{_INSTALL}") from None
+    espeakng_loader = require("espeakng_loader", "speech", "speech synthesis", "espeak-ng (espeakng-loader)")
     try:
         lib, data = espeakng_loader.get_library_path(), espeakng_loader.get_data_path()
     except Exception as e:  # the loader raises a bare RuntimeError when its data folder is missing
@@ -292,7 +289,7 @@ def _timings(events, text: str, rate: int, samples: np.ndarray, closures: bool
     times = [min(max(t, 0.0), end) for t in _event_times(marks, rate)]
     # phoneme events in order, each with the index of the word event before it
     seq, word_events = [], []
-    for e, t in zip(marks, times):
+    for e, t in zip(marks, times, strict=True):
         if e[0] == _WORD:
             word_events.append(e)
         else:

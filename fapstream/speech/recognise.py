@@ -2,8 +2,9 @@
 
 PocketSphinx (PyPI ``pocketsphinx`` 5.x, the optional extra ``speech``) ships the en-us acoustic model, the CMU
 dictionary and a phone language model; nothing is downloaded. Audio is read from WAV (8/16/24/32-bit PCM and
-32/64-bit float, any rate, any channel count, WAVE_FORMAT_EXTENSIBLE and RF64 included), mixed to mono and
-resampled to the model's 16 kHz with a polyphase filter.
+32/64-bit float, any rate, any channel count, WAVE_FORMAT_EXTENSIBLE and RF64 included) by scipy.io.wavfile, through
+a repaired copy for the files it misreads (sizes left unset by a streaming or killed writer, RF64, padded frames),
+mixed to mono and resampled to the model's 16 kHz with a polyphase filter.
 
 - :func:`align`: forced alignment. PocketSphinx first aligns the words (an FSG built from the transcript, with
   optional silence between words), then a second pass over the same audio gives phone segments. Phones are
@@ -33,18 +34,20 @@ import os
 import re
 import struct
 import threading
+import warnings
 from fractions import Fraction
 
 import numpy as np
 
 from ..errors import FapstreamError
+from ..util.optional import install_hint, require
 from .timing import Phone
 
 RATE = 16_000  # Hz, the en-us acoustic model's
 MAX_SECONDS = 600.0  # ten minutes: an utterance, not an audiobook; alignment memory grows with length
 MIN_LEVEL_DBFS = -55.0  # loudest 20 ms frames below this: near-silent (quiet speech is -35..-20 dBFS)
 SILENCE = "SIL"
-_INSTALL = "pip install 'fapstream[speech]'"
+_INSTALL = install_hint("speech")
 _ARPABET = frozenset("AA AE AH AO AW AY B CH D DH EH ER EY F G HH IH IY JH K L M N NG OW OY P R S SH T TH UH UW "
                      "V W Y Z ZH".split())
 
@@ -61,8 +64,12 @@ def _where(path) -> str:
     return "<samples>" if path is None else os.fspath(path)
 
 
-def _parse_wav(f, where: str) -> tuple[int, int, int, int, int, int, int]:
-    """(format tag, channels, rate, bits, block align, data offset, data bytes) from a RIFF/RF64 WAVE header."""
+def _parse_wav(f, where: str) -> tuple[int, int, int, int, int, int, int, bool]:
+    """(format tag, channels, rate, bits, block align, data offset, data bytes, as is) from a RIFF/RF64 WAVE header.
+
+    Only the chunk headers are read. ``as is``: scipy.io.wavfile reads the file correctly as it stands (a RIFF
+    file, 'fmt ' before 'data', the data size true, frames not padded); it misreads or refuses the others.
+    """
     f.seek(0, io.SEEK_END)
     size = f.tell()
     f.seek(0)
@@ -73,6 +80,7 @@ def _parse_wav(f, where: str) -> tuple[int, int, int, int, int, int, int]:
     fmt = None
     data = None
     ds64_data = None
+    true_size = True
     pos = 12
     while pos + 8 <= size:
         f.seek(pos)
@@ -94,6 +102,7 @@ def _parse_wav(f, where: str) -> tuple[int, int, int, int, int, int, int]:
             # there rather than refuse a file every player accepts
             if n == 0 or n > size - body:
                 n = size - body
+            true_size = fmt is not None and n == csize
             data = (body, n)
             csize = n
             if fmt is not None:
@@ -104,42 +113,69 @@ def _parse_wav(f, where: str) -> tuple[int, int, int, int, int, int, int]:
     if data is None:
         raise FapstreamError(f"{where}: WAV file has no 'data' chunk (no audio)")
     tag, channels, rate, bits, block = fmt
-    return tag, channels, rate, bits, block, data[0], data[1]
+    riff_end = struct.unpack("<I", head[4:8])[0] + 8
+    as_is = (head[:4] == b"RIFF" and true_size and riff_end >= data[0] + data[1]
+             and 0 < block == channels * ((bits + 7) // 8) and data[1] % block == 0)
+    return tag, channels, rate, bits, block, data[0], data[1], as_is
 
 
-def _decode(raw: bytes, tag: int, bits: int, channels: int, block: int, where: str) -> np.ndarray:
-    """(frames, channels) float32 in [-1, 1] from the data chunk's bytes."""
-    width = (bits + 7) // 8
-    if block > width * channels:  # frames padded beyond their samples (rare, but the header allows it)
+def _check_encoding(tag: int, bits: int, where: str) -> None:
+    """Refuse what is not plain PCM or float: compressed WAVs (mu-law, ADPCM, MP3 ...) and odd sample widths."""
+    if (tag == _PCM and 1 <= (bits + 7) // 8 <= 4) or (tag == _FLOAT and bits in (32, 64)):
+        return
+    kind = _TAG_NAMES.get(tag, f"format tag 0x{tag:04x}")
+    what = f"{bits}-bit {'PCM' if tag == _PCM else 'float' if tag == _FLOAT else kind}"
+    raise FapstreamError(f"{where}: unsupported WAV encoding ({what}); expected 8/16/24/32-bit PCM or "
+                         f"32/64-bit float (convert with ffmpeg -i IN -c:a pcm_s16le OUT.wav)")
+
+
+def _repaired(f, tag: int, channels: int, rate: int, bits: int, block: int, offset: int, nbytes: int) -> io.BytesIO:
+    """The fallback for a WAV scipy.io.wavfile misreads: a copy with a plain RIFF header and true sizes, its frames
+    without padding, cut to whole frames (RF64, killed or streaming writers, data before 'fmt ', padded frames)."""
+    f.seek(offset)
+    raw = f.read(nbytes)
+    frame = channels * ((bits + 7) // 8)
+    if block > frame:  # frames padded beyond their samples (rare, but the header allows it)
         n = len(raw) // block
-        raw = np.frombuffer(raw, np.uint8, count=n * block).reshape(n, block)[:, :width * channels].tobytes()
-    if tag == _PCM and width in (1, 2, 3, 4):
-        n = len(raw) // (width * channels) * width * channels
-        buf = np.frombuffer(raw, dtype=np.uint8, count=n)
-        if width == 1:  # 8-bit WAV is unsigned
-            x = (buf.astype(np.float32) - 128.0) / 128.0
-        elif width == 2:
-            x = buf.view("<i2").astype(np.float32) / 32768.0
-        elif width == 3:
-            b = buf.reshape(-1, 3).astype(np.int32)
-            v = b[:, 0] | (b[:, 1] << 8) | (b[:, 2] << 16)
-            v = np.where(v >= 1 << 23, v - (1 << 24), v)
-            x = v.astype(np.float32) / float(1 << 23)
-        else:
-            x = (buf.view("<i4").astype(np.float64) / float(1 << 31)).astype(np.float32)
-    elif tag == _FLOAT and bits in (32, 64):
-        width = bits // 8
-        n = len(raw) // (width * channels) * width * channels
-        x = np.frombuffer(raw, dtype="<f4" if bits == 32 else "<f8", count=n // width).astype(np.float32)
-        if not np.all(np.isfinite(x)):
-            raise FapstreamError(f"{where}: float WAV contains NaN or infinite samples")
-        x = np.clip(x, -1.0, 1.0)
+        raw = np.frombuffer(raw, np.uint8, count=n * block).reshape(n, block)[:, :frame].tobytes()
+    raw = raw[:len(raw) // frame * frame]
+    pad = b"\0" * (len(raw) & 1)  # chunks are padded to even sizes
+    fmt = struct.pack("<HHIIHH", tag, channels, rate, rate * frame, frame, bits)
+    body = b"WAVE" + b"fmt " + struct.pack("<I", len(fmt)) + fmt + b"data" + struct.pack("<I", len(raw)) + raw + pad
+    return io.BytesIO(b"RIFF" + struct.pack("<I", len(body)) + body)
+
+
+def _read_samples(f, as_is: bool, *layout: int) -> np.ndarray:
+    """The samples as scipy.io.wavfile reads them: from the file itself when it can read it as it stands (see
+    :func:`_parse_wav`), else from the :func:`_repaired` copy. ``layout``: :func:`_repaired`'s arguments."""
+    from scipy.io import wavfile
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", wavfile.WavFileWarning)  # the chunks it skips (LIST ...): the header is checked
+        if as_is:
+            f.seek(0)
+            try:
+                return wavfile.read(f)[1]
+            except ValueError:  # a detail it reads otherwise (an unusual sub-format GUID ...): the repaired copy
+                pass
+        return wavfile.read(_repaired(f, *layout))[1]
+
+
+def _to_float(x: np.ndarray, where: str) -> np.ndarray:
+    """(frames, channels) float32 in [-1, 1] from scipy.io.wavfile's samples (8-bit is unsigned; 24-bit arrives
+    left-justified in int32, so one scale serves 24 and 32 bits)."""
+    if x.dtype == np.uint8:
+        y = (x.astype(np.float32) - 128.0) / 128.0
+    elif x.dtype == np.int16:
+        y = x.astype(np.float32) / 32768.0
+    elif x.dtype == np.int32:
+        y = (x.astype(np.float64) / float(1 << 31)).astype(np.float32)
     else:
-        kind = _TAG_NAMES.get(tag, f"format tag 0x{tag:04x}")
-        what = f"{bits}-bit {'PCM' if tag == _PCM else 'float' if tag == _FLOAT else kind}"
-        raise FapstreamError(f"{where}: unsupported WAV encoding ({what}); expected 8/16/24/32-bit PCM or "
-                             f"32/64-bit float (convert with ffmpeg -i IN -c:a pcm_s16le OUT.wav)")
-    return x.reshape(-1, channels)
+        y = x.astype(np.float32)
+        if not np.all(np.isfinite(y)):
+            raise FapstreamError(f"{where}: float WAV contains NaN or infinite samples")
+        y = np.clip(y, -1.0, 1.0)
+    return y if y.ndim == 2 else y[:, None]
 
 
 def _resample(x: np.ndarray, src: int, dst: int) -> np.ndarray:
@@ -191,7 +227,7 @@ def read_audio(path: str | os.PathLike, rate: int | None = RATE, *, check_level:
     where = _where(path)
     try:
         with open(path, "rb") as f:
-            tag, channels, src, bits, block, offset, nbytes = _parse_wav(f, where)
+            tag, channels, src, bits, block, offset, nbytes, as_is = _parse_wav(f, where)
             if channels < 1 or channels > 64 or src < 1000 or src > 768_000 or bits < 8 or bits > 64:
                 raise FapstreamError(f"{where}: implausible WAV header ({channels} channels, {src} Hz, {bits}-bit)")
             frame = max(block, channels * ((bits + 7) // 8))
@@ -199,11 +235,11 @@ def read_audio(path: str | os.PathLike, rate: int | None = RATE, *, check_level:
             if seconds > MAX_SECONDS:  # before reading it: a 4 GB file is refused in microseconds
                 raise FapstreamError(f"{where}: the audio is {seconds / 60:.1f} min long: expected at most "
                                      f"{MAX_SECONDS / 60:.0f} min (split it)")
-            f.seek(offset)
-            raw = f.read(nbytes)
+            _check_encoding(tag, bits, where)
+            data = _read_samples(f, as_is, tag, channels, src, bits, block, offset, nbytes)
     except OSError as e:
         raise FapstreamError(f"{where}: cannot read it ({e.strerror or e})") from None
-    x = _decode(raw, tag, bits, channels, block, where)
+    x = _to_float(data, where)
     mono = x[:, 0] if channels == 1 else x.mean(axis=1, dtype=np.float32)
     return _finish(mono, src, rate, where, check_level)
 
@@ -256,12 +292,8 @@ _decoders: dict[str, object] = {}
 
 
 def _pocketsphinx():
-    """The pocketsphinx module, or a one-line error with the install command."""
-    try:
-        import pocketsphinx
-    except ImportError:
-        raise FapstreamError(f"phone recognition needs PocketSphinx, which is not installed: {_INSTALL}") from None
-    return pocketsphinx
+    """The pocketsphinx module, or a one-line MissingDependency with the install command."""
+    return require("pocketsphinx", "speech", "phone recognition", "PocketSphinx")
 
 
 # recognise_phones' phone-LM weight and word (here: phone) insertion penalty: the defaults (lw 6.5, wip 0.65,

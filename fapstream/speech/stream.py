@@ -22,7 +22,7 @@ viseme is blended with neutral by the ease. FAP 1 says which visemes, not how st
 **Both in one frame.** A frame carries FAP 1 and the low-level FAPs: players that read only visemes
 (Xface-style morph targets) get the visemes, players that read low-level FAPs get the articulation.
 fapstream's player shows a frame that moves the jaw or lips with low-level FAPs by those and not by
-its viseme (``fapstream.solve.base``), since adding both would articulate twice (the /a/ of "papa"
+its viseme (``fapstream.solvers.base``), since adding both would articulate twice (the /a/ of "papa"
 would drop the jaw by 1590 FAPU instead of the 560 asked for). ``visemes=False`` leaves FAP 1 out.
 """
 
@@ -72,7 +72,8 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
 
 
 def envelope(times: np.ndarray, last_end: float, t_last: float, start_pad: float) -> np.ndarray:
-    """(T,) gain 0..1 at ``times`` (T,) s: in over [0, start_pad], out from ``last_end`` to the last frame ``t_last``."""
+    """(T,) gain 0..1 at ``times`` (T,) s: in over [0, start_pad], out from ``last_end`` to the last frame
+    ``t_last``."""
     g = np.ones_like(np.asarray(times, np.float64))
     if start_pad > 0:
         g *= _smoothstep(times / start_pad)

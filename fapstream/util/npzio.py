@@ -18,6 +18,7 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import FapstreamError
+from .text import one_line
 
 MAX_MEMBER_BYTES = 1 << 30  # 1 GiB: a member an archive may declare (a 100k-vertex, 200-entry bank is 240 MB)
 MAX_MEMBERS = 256
@@ -50,11 +51,12 @@ class Npz:
         try:
             self._zip = zipfile.ZipFile(self.path)
         except (OSError, zipfile.BadZipFile, ValueError) as e:
-            raise FapstreamError(f"{self.path}: not a readable .npz {what} ({_short(e)})") from None
+            raise FapstreamError(f"{self.path}: not a readable .npz {what} ({one_line(e, 120)})") from None
         infos = [i for i in self._zip.infolist() if i.filename.endswith(".npy")]
         if len(self._zip.infolist()) > MAX_MEMBERS:
             self.close()
-            raise FapstreamError(f"{self.path}: {len(self._zip.infolist())} members; a {what} has at most {MAX_MEMBERS}")
+            raise FapstreamError(f"{self.path}: {len(self._zip.infolist())} members; "
+                                 f"a {what} has at most {MAX_MEMBERS}")
         self.members: dict[str, Member] = {}
         try:
             for info in infos:
@@ -85,7 +87,7 @@ class Npz:
         except FapstreamError:
             raise
         except Exception as e:  # the header itself is the untrusted part: any failure is a bad member
-            raise self.error(name, f"not a readable array ({_short(e)})") from None
+            raise self.error(name, f"not a readable array ({one_line(e, 120)})") from None
         if dtype.hasobject:
             raise self.error(name, "holds Python objects (pickled data); expected plain numbers")
         if fortran and len(shape) > 1:
@@ -117,7 +119,7 @@ class Npz:
                 fh.seek(m.offset)
                 data = fh.read(m.nbytes)
         except ARCHIVE_ERRORS as e:
-            raise self.error(name, f"is damaged ({_short(e)})") from None
+            raise self.error(name, f"is damaged ({one_line(e, 120)})") from None
         if len(data) != m.nbytes:
             raise self.error(name, "ends early (a truncated archive)")
         a = np.frombuffer(data, dtype=m.dtype).reshape(m.shape).copy()
@@ -134,7 +136,7 @@ class Npz:
         if ndim is not None and len(m.shape) != ndim:
             raise self.error(name, f"has shape {m.shape}; expected {ndim} dimension(s)")
         if shape is not None and (len(m.shape) != len(shape)
-                                  or any(w is not None and w != s for w, s in zip(shape, m.shape))):
+                                  or any(w is not None and w != s for w, s in zip(shape, m.shape, strict=True))):
             want = "(" + ", ".join("any" if w is None else str(w) for w in shape) + ")"
             raise self.error(name, f"has shape {m.shape}; expected {want}")
         return m
@@ -153,7 +155,7 @@ class Npz:
                         raise self.error(name, "ends early (a truncated archive)")
                     yield np.frombuffer(data, dtype=m.dtype).reshape(row_shape)
         except ARCHIVE_ERRORS as e:
-            raise self.error(name, f"is damaged ({_short(e)})") from None
+            raise self.error(name, f"is damaged ({one_line(e, 120)})") from None
 
     def close(self) -> None:
         """Close the archive."""
@@ -165,7 +167,3 @@ class Npz:
     def __exit__(self, *exc) -> None:
         self.close()
 
-
-def _short(e: BaseException, limit: int = 120) -> str:
-    text = " ".join(str(e).split()) or type(e).__name__
-    return text if len(text) <= limit else text[: limit - 3] + "..."

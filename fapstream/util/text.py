@@ -1,9 +1,9 @@
-"""Values shown in error messages, cut to a bounded length without ever building the whole text first.
+"""Values and messages shown on one bounded line, without ever building the whole text first.
 
 A YAML file can hold a value whose full ``repr()`` is gigabytes (aliases repeating aliases, one long
-string), and a message must still be one short line. :func:`short_repr` is ``repr()`` for values whose
-repr fits in ``limit`` characters, and a prefix ending in ``...`` for the others; it walks containers
-lazily, so the cost is bounded by ``limit``, not by the value.
+string), and an exception's text can span lines, yet a message must stay one short line. :func:`one_line`
+escapes line breaks and control characters and cuts text to a limit; :func:`short_repr` is ``repr()``
+cut the same way, walking containers lazily, so the cost is bounded by the limit, not by the value.
 """
 
 from __future__ import annotations
@@ -32,21 +32,26 @@ def short_repr(value: Any, limit: int = SHOWN_CHARS) -> str:
 
 
 def shorten(text: Any, limit: int = SHOWN_CHARS) -> str:
-    """Text (a YAML key, a path) cut to ``limit`` characters with ``...``, control characters escaped; other
-    values as :func:`short_repr`."""
+    """Text (a YAML key, a path) as :func:`one_line` cut to ``limit``; other values as :func:`short_repr`."""
     if not isinstance(text, str):
         return short_repr(text, limit)
-    text = one_line(text[: limit + 1])
-    return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
+    return one_line(text, limit)
 
 
 # characters that end or break a line on a terminal; a message shows them escaped, so it stays one line
 _LINE_BREAKERS = {c: repr(chr(c))[1:-1] for c in (*range(0, 32), 127, 0x85, 0x2028, 0x2029)}
 
 
-def one_line(text: str) -> str:
-    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x00``)."""
-    return text.translate(_LINE_BREAKERS)
+def one_line(text: Any, limit: int | None = None) -> str:
+    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x00``), cut to its first
+    ``limit - 3`` characters and ``...`` when longer than ``limit``. Anything else is shown by ``str()``; an
+    exception without a message by its type's name."""
+    if not isinstance(text, str):
+        text = str(text) or (type(text).__name__ if isinstance(text, BaseException) else "")
+    if limit is None:
+        return text.translate(_LINE_BREAKERS)
+    text = text[: limit + 1].translate(_LINE_BREAKERS)  # escaping only lengthens: one past the limit is enough
+    return text if len(text) <= limit else text[:max(0, limit - 3)] + "..."
 
 
 def _pieces(value: Any, active: set, limit: int) -> Iterator[str]:

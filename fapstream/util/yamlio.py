@@ -21,7 +21,7 @@ from yaml.constructor import ConstructorError, SafeConstructor
 from yaml.resolver import Resolver
 
 from ..errors import ConfigError
-from .text import short_repr, shorten
+from .text import one_line, short_repr, shorten
 
 MAX_BYTES = 16 * 1024 * 1024
 MAX_NODES = 500_000  # 10,000 jobs (the batch limit) of 50 values each
@@ -126,7 +126,7 @@ class _Loader(Composer, *_PARSING, SafeConstructor, Resolver):
             return super().construct_object(node, deep=deep)
         except _CONSTRUCTION_ERRORS as e:
             tag = str(node.tag).replace("tag:yaml.org,2002:", "!!")
-            raise ConstructorError(None, None, f"not a valid {shorten(tag)} value ({shorten(_one_line(e), 120)})",
+            raise ConstructorError(None, None, f"not a valid {shorten(tag)} value ({one_line(e, 120)})",
                                    node.start_mark) from None
 
 
@@ -216,9 +216,9 @@ def load_yaml(path: str | os.PathLike, text: str | None = None):
         mark = getattr(e, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else path
         problem = getattr(e, "problem", None) or str(e)
-        raise ConfigError(f"{where}: invalid YAML ({shorten(_one_line(problem), 200)})") from None
+        raise ConfigError(f"{where}: invalid YAML ({one_line(problem, 200)})") from None
     except _CONSTRUCTION_ERRORS as e:  # from the second half of a two-step constructor (!!set, !!omap), unmarked
-        raise ConfigError(f"{path}: invalid YAML ({shorten(_one_line(e), 200)})") from None
+        raise ConfigError(f"{path}: invalid YAML ({one_line(e, 200)})") from None
     finally:
         if loader is not None:
             loader.dispose()
@@ -256,10 +256,6 @@ def _line_at(text: str, position: int) -> int:
 
 def _mib(n: int) -> str:
     return f"{n / (1024 * 1024):.1f} MiB" if n % (1024 * 1024) else f"{n // (1024 * 1024)} MiB"
-
-
-def _one_line(text: str) -> str:
-    return " / ".join(part.strip() for part in str(text).splitlines() if part.strip())
 
 
 def line_of(container, key) -> int | None:

@@ -29,7 +29,7 @@ def grid() -> tuple[np.ndarray, np.ndarray, dict[tuple[float, float], int]]:
         for c in range(nx - 1):
             a, b, d, e = r * nx + c, r * nx + c + 1, (r + 1) * nx + c, (r + 1) * nx + c + 1
             tris += [(a, b, e), (a, e, d)]  # counter-clockwise seen from +z
-    look = {(x, y): i for i, (x, y) in enumerate(zip(X.ravel(), Y.ravel()))}
+    look = {(x, y): i for i, (x, y) in enumerate(zip(X.ravel(), Y.ravel(), strict=True))}
     return V, np.array(tris), look
 
 

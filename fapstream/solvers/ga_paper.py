@@ -9,9 +9,9 @@ FPs of that region); the region answers are blended with the bank's soft region 
 
 Every individual is a linear combination of bank entries and averaging and scaling are linear, so
 an individual is held as a weight vector (K,) with its FP motion (P, 3); this is the same algorithm
-as averaging whole meshes (``fapstream.solve.reference`` does it literally; a test shows the two
+as averaging whole meshes (``fapstream.solvers.reference`` does it literally; a test shows the two
 agree), at a fraction of the cost. The kernel is compiled with numba (or runs as its numpy mirror,
-see :mod:`fapstream.solve.jit`).
+see :mod:`fapstream.solvers.jit`).
 
 Decisions where the paper is silent:
 

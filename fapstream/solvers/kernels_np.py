@@ -1,4 +1,4 @@
-"""The numpy mirror of :mod:`fapstream.solve.kernels`: the same functions, with the same arguments and
+"""The numpy mirror of :mod:`fapstream.solvers.kernels`: the same functions, with the same arguments and
 bit-identical results, for a process that must not wait for numba to compile them.
 
 Bit-identical because every floating-point operation is the kernel's own, in its order:
@@ -23,9 +23,8 @@ Bit-identical because every floating-point operation is the kernel's own, in its
 The results equal the kernels' for finite inputs (the solvers give nothing else); NaN and infinity are
 propagated the same way where it was cheap to make sure, not everywhere.
 
-Speed, measured on a 2-core VM with the built-in bank (K = 38, 4 regions, 70 generations;
-``scripts/bench_firstrun.py``): a ``ga`` frame ~4 ms against ~0.25 ms compiled, ``ga-paper`` ~5 ms
-against ~0.6 ms. The generations of all regions run side by side; box_qp's polish is about half the time.
+How much slower than the compiled kernels: ``scripts/bench_firstrun.py`` measures it (README, "Speed and
+memory").
 """
 
 from __future__ import annotations
@@ -114,7 +113,7 @@ class _Cholesky:
             node = known[1]
         n = len(free)
         x = []
-        for Li, bi in zip(L, b):  # forward: L y = b
+        for Li, bi in zip(L, b, strict=True):  # forward: L y = b
             x.append(reduce(sub, map(mul, Li, x), bi) / Li[len(x)])
         for i in range(n - 1, -1, -1):  # back: L^T x = y, the sum over k > i ascending
             col = [L[k][i] for k in range(i + 1, n)]
@@ -144,7 +143,7 @@ def box_qp(Q, c, w, wmax, iters, tol):
         gl = g.tolist()
         while True:
             d = chol.solve(free, [-gl[k] for k in free])
-            keep = [(k, da) for k, da in zip(free, d)
+            keep = [(k, da) for k, da in zip(free, d, strict=True)
                     if not ((wl[k] <= 0.0 and da < 0.0) or (wl[k] >= wmax and da > 0.0))]
             if len(keep) == len(free):
                 break
@@ -152,7 +151,7 @@ def box_qp(Q, c, w, wmax, iters, tol):
             if not free:
                 return it
         step = 1.0
-        for k, da in zip(free, d):
+        for k, da in zip(free, d, strict=True):
             wk = wl[k]
             if da < 0.0 and wk + da < 0.0:
                 t = -wk / da
@@ -161,7 +160,7 @@ def box_qp(Q, c, w, wmax, iters, tol):
                 t = (wmax - wk) / da
                 step = t if t < step else step
         moved = 0.0
-        for k, da in zip(free, d):
+        for k, da in zip(free, d, strict=True):
             nw = wl[k] + step * da
             nw = 0.0 if 0.0 > nw else nw
             nw = wmax if wmax < nw else nw

@@ -272,7 +272,7 @@ class Residual:
         targets a glTF exporter would add, weighted per frame by ``coef[fp, axis]``."""
         kernel = self._field_kernel()
         out = np.zeros((len(fp), self.bank.V, 3), np.float32)
-        for i, (p, a) in enumerate(zip(np.asarray(fp), np.asarray(axis))):
+        for i, (p, a) in enumerate(zip(np.asarray(fp), np.asarray(axis), strict=True)):
             out[i, self.field_vertices(), a] = kernel[p]
         return out
 

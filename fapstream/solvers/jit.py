@@ -1,8 +1,8 @@
 """Which implementation of the solver kernels and the mesh blend this process runs: numba's compiled code
 (:mod:`.kernels`, :mod:`fapstream.bank.blend`) or their bit-identical numpy mirrors (:mod:`.kernels_np`).
 
-Numba compiles the kernels on first use, 7-10 s on a fresh install, which would otherwise be paid on a
-user's very first play. ``FAPSTREAM_KERNELS`` chooses:
+Numba compiles the kernels on first use (seconds on a fresh install: README, "Speed and memory"), which would
+otherwise be paid on a user's very first play. ``FAPSTREAM_KERNELS`` chooses:
 
 - ``auto`` (the default): the compiled kernels when numba's on-disk cache already holds them (checked
   without compiling anything); otherwise the numpy mirrors for the whole of this process, while one
@@ -241,7 +241,7 @@ def start_background_compile() -> int | None:
         env[ENV] = "compiled"
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
             env[var] = "1"
-        code = f"import fapstream.solve.jit as jit; jit._background_main({fd})"
+        code = f"import fapstream.solvers.jit as jit; jit._background_main({fd})"
         # the child inherits the locked descriptor: the lock is held for exactly as long as it runs
         proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, pass_fds=(fd,), start_new_session=True, env=env,

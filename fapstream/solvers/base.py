@@ -29,9 +29,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ConfigError
 from ..bank.bank import Bank
+from ..errors import ConfigError
 from ..mpeg4.motion import FrameTargets
+from ..util.checks import number
+from ..util.text import short_repr
 
 
 @dataclass
@@ -42,6 +44,11 @@ class Solution:
     disp: np.ndarray | None = None  # (V, 3) extra displacement (bank-free solvers), model units
     info: dict = field(default_factory=dict)  # solver diagnostics (fitness, generations, ...)
     coef: np.ndarray | None = None  # (P, 3) residual field coefficients (Solver.field turns them into (V, 3))
+    # the frame's rigid pose, from its targets: head (pitch, yaw, roll) and eye (2, 2) rotations in radians,
+    # eye thrust (2,) in model units; Solver.positions applies them
+    head: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    eyes: np.ndarray = field(default_factory=lambda: np.zeros((2, 2)))
+    thrust: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
 @dataclass
@@ -101,11 +108,6 @@ def region_layout(bank: Bank, regions: str | bool | int) -> str | None:
     raise ConfigError(f"regions must be auto, off, on or a layout ({', '.join(layout_names())}), got {regions!r}")
 
 
-def region_mode(bank: Bank, regions: str | bool | int) -> bool:
-    """Whether to solve per region (see :func:`region_layout`)."""
-    return region_layout(bank, regions) is not None
-
-
 def residual_mode(bank: Bank, residual: str, fields: bool = True) -> str:
     """The residual step a ``residual`` option asks for: ``off``, ``bank`` or ``full``; ``auto`` is ``full`` on
     key-expression banks and ``off`` on rig banks (where the blend already fits to the stream's precision and
@@ -163,10 +165,6 @@ class Param:
 
     def parse(self, value, where: str):
         """The checked value; ConfigError naming ``where`` (e.g. ``solver ga: generations``) and what was expected."""
-        import math
-
-        from ..util.text import short_repr
-
         if self.choices:
             if isinstance(value, bool) and ("on" if value else "off") in self.choices:
                 value = "on" if value else "off"  # YAML (a config, a --solver-option value) reads on/off as booleans
@@ -174,16 +172,12 @@ class Param:
                 raise ConfigError(f"{where}: expected one of {', '.join(dict.fromkeys(map(str, self.choices)))}, "
                                   f"got {short_repr(value)}")
             return value
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if ok and self.kind is int:
-            ok = float(value).is_integer()
-        if not ok or (self.lo is not None and value < self.lo) or (self.hi is not None and value > self.hi):
-            what = "a whole number" if self.kind is int else "a number"
-            raise ConfigError(f"{where}: expected {what} in {self.lo:g}..{self.hi:g}, got {short_repr(value)}")
-        return self.kind(value)
+        return number(value, self.kind, self.lo, self.hi, where)
 
 
 RESIDUAL_RIDGE = 5e-4  # the residual step's ridge, relative to the mean diagonal (measured: see the README)
+
+
 def _region_choices() -> tuple:
     from ..bank.layouts import layout_names
 
@@ -285,7 +279,7 @@ class Solver(ABC):
                 out, coef = self.residual_step.apply(prob, low)
         self.prev = low  # the blend itself: temporal smoothing and warm starts stay within the bounds
         weights = out if w_hl is None else out + w_hl[None, :]
-        return Solution(weights, disp, info, coef)
+        return Solution(weights, disp, info, coef, targets.head, targets.eyes, targets.thrust)
 
     def displacement(self, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(V, 3) displacement this solver adds for FP targets disp (P, 3) on mask (P, 3) (``adds_displacement``)."""
@@ -302,21 +296,25 @@ class Solver(ABC):
             raise NotImplementedError(f"solver {self.name} adds no residual field (residual=full gives one)")
         return self.residual_step.field(coef, dtype)
 
-    def _after_neutral(self) -> None:
+    def _after_neutral(self) -> None:  # noqa: B027 - an optional hook, empty unless a solver keeps state
         """Hook: a frame was answered with the neutral face (no search ran)."""
 
     @abstractmethod
     def _solve(self, prob: Problem) -> tuple[np.ndarray, np.ndarray | None, dict]:
         """Solve a non-trivial problem: (R, K) weights, optional (V, 3) displacement, info."""
 
-    def positions(self, sol: Solution) -> np.ndarray:
-        """(V, 3) vertex positions of a solution."""
-        pos = self.bank.positions(sol.weights if sol.weights.shape[0] > 1 else sol.weights[0])
+    def positions(self, sol: Solution, dtype=np.float64) -> np.ndarray:
+        """(V, 3) vertex positions of a solution: the blend, any displacement or residual field, and the frame's
+        head and eye pose (:func:`~fapstream.solvers.mesh.frame_positions`, as players and exports build it)."""
+        from .mesh import frame_positions
+
+        extra = None
         if sol.disp is not None:
-            pos = pos + sol.disp
+            extra = np.asarray(sol.disp, dtype)
         if sol.coef is not None:
-            pos = pos + self.field(sol.coef)
-        return pos
+            field_ = self.field(sol.coef, dtype)
+            extra = field_ if extra is None else extra + field_
+        return frame_positions(self.bank, sol.weights, sol.head, sol.eyes, sol.thrust, extra, dtype)
 
 
 SOLVERS: dict[str, type[Solver]] = {}

@@ -7,8 +7,8 @@ of the callee after an edit.
 Nothing here compiles on import. :func:`compile_all` compiles (or loads from numba's cache) the one
 signature of each kernel, :func:`load_cached` only loads; both then freeze the kernels to that
 signature, so a caller passing other types gets a TypeError instead of a silent second compile.
-:mod:`fapstream.solve.jit` decides which of the two runs, or whether the bit-identical numpy mirror
-(:mod:`fapstream.solve.kernels_np`) does. Every kernel is written so that mirror can reproduce it
+:mod:`fapstream.solvers.jit` decides which of the two runs, or whether the bit-identical numpy mirror
+(:mod:`fapstream.solvers.kernels_np`) does. Every kernel is written so that mirror can reproduce it
 exactly: no BLAS call (its summation order is the library's), every reduction a plain loop in index
 order, fastmath off (IEEE operations in source order, no FMA contraction).
 """

@@ -30,7 +30,7 @@ def literal_paper_ga(bank: Bank, prob: Problem, u: np.ndarray, movable: np.ndarr
         meshes = [bank.disp[k].astype(np.float64) for k in members]
         weights = [np.eye(bank.K)[k] for k in members]
 
-        def fitness(mesh):
+        def fitness(mesh, r=r):
             # the same scalar cosine mean as the fast solver, so ties break identically
             return kern.fitness(np.ascontiguousarray(mesh[bank.fp_vertex] * maskf), T, tnorm, valid[r])
 

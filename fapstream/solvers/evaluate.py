@@ -21,8 +21,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from ..bank.encode import FapEncoder
+
 from ..bank.bank import Bank
+from ..bank.encode import FapEncoder
 from ..mpeg4.motion import FapToMotion, FrameTargets
 from .base import make_solver
 
@@ -134,7 +135,8 @@ def oracle(bank: Bank, true: np.ndarray, regions: bool | str = False, bounded: b
     return out
 
 
-def solve_sequence(bank: Bank, targets: list[FrameTargets], solver: str, seed: int = 0, **opts) -> tuple[np.ndarray, float]:
+def solve_sequence(bank: Bank, targets: list[FrameTargets], solver: str, seed: int = 0,
+                   **opts) -> tuple[np.ndarray, float]:
     """Displacements (F, V, 3) a solver gives for a target sequence, and its seconds per frame."""
     s = make_solver(solver, bank, seed=seed, **opts)
     s.prepare()  # one-off tables are start-up, not per-frame cost

@@ -1,0 +1,154 @@
+"""``fapplay bank build|info|preview|export``: build, inspect, preview and export (glTF) expression banks."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from ..errors import ConfigError
+from ..render.gl import CHOICES as GL_CHOICES
+from .common import BANK_HELP, Parser, add_verbosity, flag, load_bank, print_summary
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    """The ``bank`` parser and its four actions."""
+    p = sub.add_parser("bank", help="build, inspect, preview and export expression banks",
+                       description="Build, inspect, preview and export (glTF) expression banks.",
+                       epilog="examples:\n  fapplay bank build --rig default -o head.npz\n"
+                              "  fapplay bank build --rig ict:../ICT-FaceKit/FaceXModel --recipes rig -o ict_rig.npz\n"
+                              "  fapplay bank info head.npz --json\n  fapplay bank preview default -o sheet.png\n"
+                              "  fapplay bank export default -o face.glb",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    bsub = p.add_subparsers(dest="bank_command", metavar="ACTION", required=True, parser_class=Parser)
+    b = bsub.add_parser("build", help="build a bank from a rig and recipes")
+    b.add_argument("--rig", default="default", help="default, ict:PATH (ICT-FaceKit folder or archive) or dir:PATH "
+                   "(a folder of meshes with one topology and fp.yaml)")
+    b.add_argument("--recipes", default=None, help="recipe YAML, 'default', or 'rig' for one entry per shape "
+                   "target (default: 'default' for default/ict rigs, 'rig' for dir: rigs)")
+    b.add_argument("-o", "--output", required=True, help="bank file to write (.npz)")
+    add_verbosity(b)
+    i = bsub.add_parser("info", help="describe a bank")
+    i.add_argument("bank", help=BANK_HELP)
+    i.add_argument("--json", action="store_true",
+                   help="print JSON (stable keys: vertices, faces, labels, fp, fapu, ...)")
+    add_verbosity(i)
+    v = bsub.add_parser("preview", help="render a labelled contact sheet of every bank entry (or, with --regions, "
+                        "the region layouts)")
+    v.add_argument("bank", help=BANK_HELP)
+    v.add_argument("-o", "--output", required=True, help="PNG to write")
+    v.add_argument("--cell", default="256x320", help="size of one cell, WxH (multiples of 16; default 256x320)")
+    v.add_argument("--columns", type=int, default=8, help="cells per row (default 8)")
+    v.add_argument("--yaw", type=float, default=0.0, help="camera yaw in degrees (35 for a 3/4 view)")
+    v.add_argument("--gl", default="auto", choices=GL_CHOICES, help="OpenGL platform")
+    v.add_argument("--regions", nargs="?", const="all", default=None, metavar="LAYOUTS",
+                   help="draw the region layouts on the neutral face instead (all, or a comma list of 4, 8, learned; "
+                        "what --solver-option regions=... picks)")
+    add_verbosity(v)
+    from ..gltf.targets import LAYOUTS, SPLIT
+
+    e = bsub.add_parser("export", help="write a bank as a static glTF 2.0 asset (morph targets and joints)",
+                        description="Write a bank as a glTF 2.0 asset for artists and engines: the neutral mesh with "
+                                    "per-part materials, the bank entries as named morph targets and the head and eyes "
+                                    "as a skin; no animation (a clip's animation plays on it by target name).")
+    e.add_argument("bank", help=BANK_HELP)
+    e.add_argument("-o", "--output", required=True, help="asset to write (.glb, or .gltf with a .bin beside it)")
+    e.add_argument("--targets", default=SPLIT, choices=LAYOUTS,
+                   help="split: one target per entry and face region (what region solvers animate; the default); "
+                        "whole: one per entry (for artists; plays whole-face solutions only)")
+    e.add_argument("--regions", default="auto", metavar="LAYOUT",
+                   help="the region layout split targets use: auto (what the default solver plays on this bank, so "
+                        "its clips play on the export), or a layout name (4, 6, 8, learned), as "
+                        "--solver-option regions")
+    add_verbosity(e)
+    return p
+
+
+def run(args) -> int:
+    """Run the action given."""
+    return ACTIONS[args.bank_command](args)
+
+
+def export(args) -> int:
+    """``bank export``: the bank as a glTF asset."""
+    from ..gltf.writer import write_gltf
+    from ..util.atomic import check_writable_folder
+
+    check_writable_folder(args.output)  # before loading (or building) the bank
+    from ..solvers.base import region_layout
+
+    bank = load_bank(args.bank)
+    layout = region_layout(bank, args.regions)  # None (a rig bank's auto): the bank file's own quadrants
+    bank = bank.with_layout(layout) if layout is not None else bank
+    size = write_gltf(args.output, bank, layout=args.targets, extras={"bank_spec": args.bank})
+    print_summary(args, f"wrote {args.output}: {bank.K} entries as {args.targets} morph targets, {bank.V} vertices, "
+                        f"{size / 1e6:.1f} MB")
+    return 0
+
+
+def build(args) -> int:
+    """``bank build``: a bank from a rig and recipes."""
+    from ..bank.bank import build_bank
+    from ..bank.sources import default_recipes, load_rig
+    from ..util.atomic import check_writable_folder
+
+    check_writable_folder(args.output)  # before the build, not after it
+    rig = load_rig(args.rig)
+    recipes = args.recipes or default_recipes(args.rig)
+    bank = build_bank(rig, recipes)
+    bank.save(args.output)
+    print_summary(args, f"wrote {args.output}: {bank.K} entries, {bank.V} vertices, {bank.P} feature points")
+    return 0
+
+
+def info(args) -> int:
+    """``bank info``: what a bank holds, as text or JSON."""
+    from ..bank.summary import bank_summary
+
+    d = bank_summary(load_bank(args.bank))
+    if args.json:
+        print(json.dumps(d, indent=2))
+    else:
+        print(f"bank      {d['name']} ({d['kind']})\nvertices  {d['vertices']}\nfaces     {d['faces']}\n"
+              f"entries   {len(d['labels'])}: {', '.join(d['labels'])}\n"
+              f"FPs       {len(d['fp'])}: {', '.join(d['fp'])}\n"
+              f"FAPU      " + ", ".join(f"{k}={v:.4g}" for k, v in d["fapu"].items()) + f" {d['units']}\n"
+              f"regions   {', '.join(d['regions'])}\nparts     {', '.join(d['parts'])}\n"
+              f"FAP 2     {d['fap2']}\nFAP 1     {d['fap1']}")
+    return 0
+
+
+def preview(args) -> int:
+    """``bank preview``: a contact sheet of the entries, or (--regions) the region layouts."""
+    from ..bank.preview import contact_sheet
+    from ..pipeline.options import parse_size
+    from ..util.atomic import check_writable_folder
+
+    if args.regions is not None:
+        return regions_preview(args)
+    w, h = flag(parse_size, args.cell, "--cell")
+    check_writable_folder(args.output)  # before rendering every entry
+    bank = load_bank(args.bank)
+    contact_sheet(bank, args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
+    print_summary(args, f"wrote {args.output}: {bank.K} entries")
+    return 0
+
+
+def regions_preview(args) -> int:
+    """``bank preview --regions``: the region layouts drawn on the neutral face."""
+    from ..bank.layouts import layout_names
+    from ..bank.preview import regions_picture
+    from ..util.atomic import check_writable_folder
+
+    known = layout_names()
+    names = known if args.regions == "all" else [n.strip() for n in args.regions.split(",") if n.strip()]
+    unknown = [n for n in names if n not in known]
+    if unknown or not names:
+        raise ConfigError(f"--regions {args.regions}: expected all or a comma list of {', '.join(known)}")
+    check_writable_folder(args.output)
+    bank = load_bank(args.bank)
+    regions_picture(bank, args.output, names)
+    print_summary(args, f"wrote {args.output}: region layouts {', '.join(names)}")
+    return 0
+
+
+ACTIONS = {"build": build, "info": info, "preview": preview, "export": export}

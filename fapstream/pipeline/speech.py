@@ -1,0 +1,73 @@
+"""Playing timed phones: their FAP stream written where asked, and played with the speech as its sound.
+
+What follows once phone timings are known (synthesised from text or recognised in a recording): the stream
+goes to a .fap file (the ``fap`` argument, a ``.fap`` output, or a working folder when neither keeps it), and a
+player output (video, images, glTF) is played from that stream with the audio as its sound.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from dataclasses import dataclass, replace
+from typing import Iterable
+
+from ..speech.stream import write_phones_fap
+from ..speech.timing import Phone
+from ..util.atomic import temporary_run_folder
+from .options import FieldWhere, PlayOptions, Where
+from .play import PlayResult, play
+
+__all__ = ["INTENSITY_RANGE", "SpeechPlay", "check_intensity", "play_phones"]
+
+INTENSITY_RANGE = (0.0, 2.0)  # 0: mumbled, 1: as spoken, 2: exaggerated
+
+
+@dataclass(frozen=True)
+class SpeechPlay:
+    """What :func:`play_phones` wrote: the stream (None when it lived in a folder of its own), the play of a
+    player output (None without one) and how many phones it carried."""
+
+    fap: str | None
+    play: PlayResult | None
+    phones: int
+
+
+def check_intensity(value, where: Where | None = None) -> float:
+    """The articulation gain, checked to lie in :data:`INTENSITY_RANGE` (a ConfigError naming ``where``)."""
+    lo, hi = INTENSITY_RANGE
+    if not lo <= value <= hi:
+        raise (where or FieldWhere("intensity")).error(f"expected {lo:g}..{hi:g}, got {value:g}")
+    return float(value)
+
+
+def is_fap_path(path: str | os.PathLike | None) -> bool:
+    """True for a path that names a .fap stream (any case) rather than a player output."""
+    return path is not None and os.fspath(path).lower().endswith(".fap")
+
+
+def play_phones(phones: Iterable[Phone], audio: str | os.PathLike | None, output: str | os.PathLike | None = None,
+                *, fap: str | os.PathLike | None = None, fps: float = 25.0, intensity: float = 1.0,
+                options: PlayOptions | None = None, workdir: str | os.PathLike | None = None) -> SpeechPlay:
+    """Write the FAP stream of ``phones`` to ``fap`` and to a ``.fap`` ``output``, and play a player ``output``
+    with ``audio`` as its sound. Without ``fap`` or a ``.fap`` output the stream goes to ``workdir``
+    (``speech.fap``; kept, so a caller can send it on) or to a temporary folder removed on return."""
+    phones = list(phones)
+    intensity = check_intensity(intensity)
+    output = None if output is None else os.fspath(output)
+    fap = None if fap is None else os.fspath(fap)
+    with contextlib.ExitStack() as stack:
+        stream = fap or (output if is_fap_path(output) else None)
+        kept = stream
+        if stream is None:
+            folder = os.fspath(workdir) if workdir is not None else stack.enter_context(temporary_run_folder("speech"))
+            stream = os.path.join(folder, "speech.fap")
+            kept = stream if workdir is not None else None
+        write_phones_fap(stream, phones, fps=fps, intensity=intensity)
+        if fap and is_fap_path(output) and output != fap:
+            write_phones_fap(output, phones, fps=fps, intensity=intensity)
+        result = None
+        if output and not is_fap_path(output):
+            opts = options or PlayOptions()
+            result = play(stream, output, replace(opts, audio=None if audio is None else os.fspath(audio)))
+    return SpeechPlay(fap=kept, play=result, phones=len(phones))
