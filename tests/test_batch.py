@@ -87,6 +87,7 @@ def test_an_invalid_file_stops_before_anything_renders(tmp_path, capsys, job, me
 # ------------------------------------------------------------------------------------- broken jobs
 
 
+@pytest.mark.slow
 def test_broken_jobs_are_reported_and_the_others_still_run(tmp_path, capsys):
     batch = write(tmp_path / "jobs.yaml", f"""
         defaults:
@@ -157,6 +158,7 @@ def test_broken_jobs_are_reported_and_the_others_still_run(tmp_path, capsys):
     assert str(SAMPLES / "smile.fap") in manifest["batch"]["inputs"]
 
 
+@pytest.mark.slow
 def test_a_crashing_worker_process_fails_only_its_job():
     specs = [JobSpec(job) for job in load_batch(str(_crash_batch())).jobs]
     results = []
@@ -192,6 +194,7 @@ def fake_job(spec):
 # ------------------------------------------------------------------------------------------ --resume
 
 
+@pytest.mark.slow
 def test_resume_skips_current_jobs_and_reruns_changed_ones(tmp_path):
     # jobs in this process keep the test quick; the pool is tested above and below
     fap = tmp_path / "smile.fap"
@@ -246,6 +249,7 @@ def test_resume_skips_current_jobs_and_reruns_changed_ones(tmp_path):
 # ------------------------------------------------------------------------------------ golden checks
 
 
+@pytest.mark.slow
 def test_golden_checks_in_a_batch(tmp_path):
     text = f"""
         defaults:

@@ -253,11 +253,13 @@ def many_jobs(folder: Path, n: int) -> Path:
     return write(folder / "many.yaml", "\n".join(lines) + "\n")
 
 
+@pytest.mark.slow
 def test_the_most_jobs_a_batch_file_may_hold_load_within_bounds(folder):
     proc = load_limited(many_jobs(folder, MAX_JOBS))
     assert proc.stdout.strip() == str(MAX_JOBS), proc.stdout
 
 
+@pytest.mark.slow
 def test_one_job_more_is_refused_at_its_line(folder):
     batch = many_jobs(folder, MAX_JOBS + 1)
     proc = load_limited(batch)

@@ -178,6 +178,7 @@ def test_first_frame_is_the_square_where_the_camera_looks(first_frame):
     assert img[mask].mean() > 60
 
 
+@pytest.mark.slow
 def test_morph_target_moves_the_square_sideways(needs_browser, square, first_frame):
     still = silhouette(first_frame[0], BACKGROUND)
     moved = silhouette(render(square, 1.0), BACKGROUND)

@@ -260,7 +260,7 @@ def test_ict_cache_uses_the_helper(ict_dir, folder, tmp_path, monkeypatch):
     assert name.startswith("ict-meshes-")
     assert _names(folder) == [name]
     assert kinds == [ict.cache_kind(src)]
-    monkeypatch.setattr(ict, "_parse_sources", lambda s: (_ for _ in ()).throw(AssertionError("parsed")))
+    monkeypatch.setattr(ict, "parse_sources", lambda s: (_ for _ in ()).throw(AssertionError("parsed")))
     warm = ict.load_ict_meshes(src_dir)
     assert np.array_equal(warm.neutral.vertices, first.neutral.vertices)
     assert set(warm.shapes) == {"browDown_L"}

@@ -166,6 +166,7 @@ def test_frame_lists():
         parse_frame_list("-1")
 
 
+@pytest.mark.slow
 def test_pytest_plugin_for_rig_authors(tmp_path):
     # a rig author's suite: `pytest -p fapstream.pytest_plugin --update-goldens` once, then plain pytest
     test = tmp_path / "test_rig.py"

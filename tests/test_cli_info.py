@@ -82,6 +82,7 @@ def test_usage_errors_help_and_version_return_their_codes(fapplay):
     assert out.startswith("fapstream ")
 
 
+@pytest.mark.slow
 def test_python_dash_m_works_and_exits_with_mains_code():
     """A process of its own, the one the suite keeps for this: ``python -m fapstream`` and the exit code that
     main()'s return value becomes."""

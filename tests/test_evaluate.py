@@ -14,6 +14,7 @@ def banks():
     return build_bank(rig, "rig"), build_bank(rig, "default")
 
 
+@pytest.mark.slow
 def test_sequence_evaluation_ranks_methods(banks):
     rig_bank, key_bank = banks
     truth = ev.truth_sequence(rig_bank, key_bank, frames=30, seed=1)
@@ -59,6 +60,7 @@ def test_fitness_plot(banks, tmp_path):
     assert Image.open(out).size == (640, 400)
 
 
+@pytest.mark.slow
 def test_eval_on_a_users_ground_truth_file(tmp_path, capsys):
     from fapstream.bank.sources import load_bank
     from fapstream.cli import main

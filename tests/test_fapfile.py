@@ -222,6 +222,7 @@ def test_reader_streams_lazily():
     assert src.served <= 5  # it has not slurped the file
 
 
+@pytest.mark.slow
 def test_reader_memory_is_bounded_for_100k_frames():
     """Frames are not retained: each is garbage once the caller drops it, and the source is read lazily."""
     src = CountingLines(100_000)

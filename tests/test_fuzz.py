@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 LIMIT = 2 << 30
 
@@ -15,6 +17,7 @@ def _limit():
     resource.setrlimit(resource.RLIMIT_AS, (LIMIT, LIMIT))
 
 
+@pytest.mark.slow
 def test_fuzzed_inputs_only_raise_the_projects_errors_under_a_memory_limit():
     env = {**os.environ, "FAPSTREAM_FUZZ_EXAMPLES": os.environ.get("FAPSTREAM_FUZZ_EXAMPLES", "60")}
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-x",

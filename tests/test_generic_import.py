@@ -82,6 +82,7 @@ def test_ignore_and_usemtl_parts(tiny):
     assert np.bincount(rig.face_part).tolist() == [512, 16]
 
 
+@pytest.mark.slow
 def test_ict_meshes_exported_as_a_folder(ict_dir, tmp_path):
     from fapstream.importers.ict import load_ict_rig
 

@@ -80,6 +80,7 @@ def _worst(g: GltfFile, meshes: np.ndarray, frames) -> float:
     return worst
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sample", ["blink_turn", "smile"])
 def test_every_frame_rebuilt_from_the_glb_alone_is_the_players_mesh(tmp_path, head, sample):
     glb, meshes = _play_both(tmp_path, SAMPLES / f"{sample}.fap")
@@ -93,6 +94,7 @@ def test_every_frame_rebuilt_from_the_glb_alone_is_the_players_mesh(tmp_path, he
         assert np.nanmax(np.abs(meshes - rest)) > 0.05 * size
 
 
+@pytest.mark.slow
 def test_ict_facekit_frames_rebuild_from_the_glb(tmp_path, ict):
     bank = load_bank(ict)
     glb, meshes = _play_both(tmp_path, SAMPLES / "blink_turn.fap", bank=ict, frames=(0, 60))
@@ -101,6 +103,7 @@ def test_ict_facekit_frames_rebuild_from_the_glb(tmp_path, ict):
     _assert_valid(glb)
 
 
+@pytest.mark.slow
 def test_whole_face_solutions_use_whole_entry_targets_and_rebuild(tmp_path, head):
     glb, meshes = _play_both(tmp_path, SAMPLES / "smile.fap", solver_options={"regions": "off"})
     g = GltfFile(glb)
@@ -112,6 +115,7 @@ def test_whole_face_solutions_use_whole_entry_targets_and_rebuild(tmp_path, head
 # ------------------------------------------------------------------------------------ the validator
 
 
+@pytest.mark.slow
 def test_clip_bank_export_gltf_and_weights_only_assets_validate(tmp_path):
     r = _cli("samples/blink_turn.fap", "-o", tmp_path / "clip.glb", "-q")
     assert r.returncode == 0, r.stderr
@@ -129,6 +133,7 @@ def test_clip_bank_export_gltf_and_weights_only_assets_validate(tmp_path):
     _assert_valid(tmp_path / "w.glb")
 
 
+@pytest.mark.slow
 def test_ict_facekit_bank_export_validates(tmp_path, ict):
     r = _cli("bank", "export", ict, "-o", tmp_path / "ict.glb", "-q")
     assert r.returncode == 0, r.stderr
@@ -138,6 +143,7 @@ def test_ict_facekit_bank_export_validates(tmp_path, ict):
 # ------------------------------------------------------------------------------------ the asset's content
 
 
+@pytest.mark.slow
 def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
     glb = tmp_path / "clip.glb"
     play(SAMPLES / "smile.fap", glb, PlayOptions(seed=3, keyframes="step"))
@@ -172,6 +178,7 @@ def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
     assert all(b.byteOffset % 4 == 0 for b in g.bufferViews)
 
 
+@pytest.mark.slow
 def test_weights_only_carries_the_same_targets_and_keyframes_in_a_fraction_of_the_size(tmp_path):
     full, light = tmp_path / "full.glb", tmp_path / "light.glb"
     play(SAMPLES / "blink_turn.fap", full, PlayOptions())
@@ -299,6 +306,7 @@ def test_a_bank_with_no_entries_is_refused_before_any_work(tmp_path, head):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_a_failed_write_leaves_nothing(tmp_path, head, monkeypatch):
     import pygltflib
 
@@ -327,6 +335,7 @@ def test_whole_targets_refuse_region_weights(head):
         target_layout(head, WHOLE).weights(np.zeros((2, 4, head.K)))
 
 
+@pytest.mark.slow
 def test_the_manifest_beside_a_clip_records_it(tmp_path):
     play(SAMPLES / "smile.fap", tmp_path / "clip.glb", PlayOptions(frames=(0, 5)))
     m = json.loads((tmp_path / "clip.glb.json").read_text())

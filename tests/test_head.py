@@ -66,6 +66,7 @@ def first_hit_part(V, F, part, origin, direction):
     return PART_NAMES[part[k]]
 
 
+@pytest.mark.slow
 def test_build_is_deterministic_and_matches_the_cache(rig):
     fresh = head.build_head_rig()
     assert np.array_equal(fresh.neutral, rig.neutral)
@@ -249,6 +250,7 @@ def test_no_triangle_bridges_the_open_lips(rig):
     assert not np.any(lips & near_mid & (span > 0.8 * gap))
 
 
+@pytest.mark.slow
 def test_teeth_never_poke_through_closed_lips(rig):
     """With the mouth closed, every ray into the lips and the skin around them hits lips or skin."""
     fp = rig.fp

@@ -79,6 +79,7 @@ def _bomb(path: Path, name: str, shape: tuple, dtype="<f4") -> None:
                 left -= len(block)
 
 
+@pytest.mark.slow
 def test_a_zip_bomb_and_a_huge_declared_shape_are_refused_before_decompressing(tmp_path):
     bomb = tmp_path / "bomb.npz"
     _bomb(bomb, "disp", (180, 1_000_000, 3))  # 2 GiB of zeros in a few MB

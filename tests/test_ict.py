@@ -257,6 +257,7 @@ def test_parts(rig):
     assert rig.skin_vertices.tolist() == list(range(9409))
 
 
+@pytest.mark.slow
 def test_archive_loose_subfolder_and_archive_path_agree(rig, ict_dir, few_dir, tmp_path):
     via_archive_path = load_ict_rig(ict_dir / ict.ARCHIVE_NAME)
     _same(rig, via_archive_path)
@@ -315,7 +316,7 @@ def test_cache_is_used_and_a_corrupt_cache_is_rebuilt(few_dir, tmp_path, monkeyp
     def no_parse(src):
         raise AssertionError("parsed although cached")
 
-    monkeypatch.setattr(ict, "_parse_sources", no_parse)
+    monkeypatch.setattr(ict, "parse_sources", no_parse)
     warm = load_ict_meshes(folder)
     assert np.array_equal(warm.neutral.vertices, first.neutral.vertices)
     assert all(np.array_equal(warm.shapes[k], first.shapes[k]) for k in first.shapes)

@@ -276,6 +276,7 @@ class Recorder:
         return call
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, options", [("ga", {}), ("ga", {"warm": "population"}), ("ga", {"regions": "off"}),
                                            ("ga-paper", {}), ("ga-paper", {"warm": "population"})])
 def test_kernels_agree_on_real_frames_of_the_builtin_bank(nb, bank, name, options, monkeypatch):
@@ -305,6 +306,7 @@ def test_blend_agrees_on_real_solutions(nb, bank):
             run_blend([bank.disp, regions, ww, used, np.zeros((bank.V, 3), dtype)])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ga", "ga-paper"])
 def test_whole_solvers_identical_under_numpy_and_compiled(nb, bank, name):
     """Within one process, switching paths with jit.use: every frame's weights and diagnostics."""
@@ -369,6 +371,7 @@ def child_env(env):
     return full
 
 
+@pytest.mark.slow
 def test_sample_stream_identical_under_the_env_var(nb):
     """The real switch, FAPSTREAM_KERNELS, in fresh processes: the same weights and meshes, bit for bit."""
     fap = ROOT / "samples" / "speech.fap"
@@ -438,6 +441,7 @@ def scheduler_of(pid: int):
         return None
 
 
+@pytest.mark.slow
 def test_dispatcher_cold_numpy_then_background_compile_then_warm(tmp_path, monkeypatch):
     cache = tmp_path / "numba-cache"
     env = {"NUMBA_CACHE_DIR": str(cache), "FAPSTREAM_KERNELS": "auto"}

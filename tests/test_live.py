@@ -73,6 +73,7 @@ async def _push_and_collect(base: str, messages: list[str], expect: int, fps: fl
         return hellos, got
 
 
+@pytest.mark.slow
 def test_ingested_frames_arrive_in_order_and_make_the_players_meshes(tmp_path, corpus_dir):
     fap = corpus_dir / "xface-new__Faps__joy_crlf.fap"  # one mask throughout, contiguous frame numbers
     header, messages = _frames_text(fap)
@@ -97,6 +98,7 @@ def test_ingested_frames_arrive_in_order_and_make_the_players_meshes(tmp_path, c
     assert srv.result["latency_ms"]["median"] is not None
 
 
+@pytest.mark.slow
 def test_malformed_frames_get_error_replies_and_the_stream_goes_on():
     header, messages = _frames_text(SAMPLES / "smile.fap")
     bad = ["1 0 1\n3 4", messages[5].split("\n")[0] + "\n6 not-a-number", "\x00\x01garbage"]
@@ -114,6 +116,7 @@ def test_malformed_frames_get_error_replies_and_the_stream_goes_on():
     assert srv.result["errors"] >= 3
 
 
+@pytest.mark.slow
 def test_oversized_messages_are_refused_and_the_server_goes_on():
     async def go(base):
         async with aiohttp.ClientSession() as s:
@@ -141,6 +144,7 @@ def test_oversized_messages_are_refused_and_the_server_goes_on():
         asyncio.run(go(srv.url))
 
 
+@pytest.mark.slow
 def test_a_senders_audio_reaches_every_viewer_before_its_frames(tmp_path):
     import wave
 
@@ -181,6 +185,7 @@ def test_a_senders_audio_reaches_every_viewer_before_its_frames(tmp_path):
     assert frame["source_frame"] == 0
 
 
+@pytest.mark.slow
 def test_send_stream_plays_a_file_on_a_running_server_in_real_time(tmp_path):
     from fapstream.live.send import send_stream
 
@@ -213,6 +218,7 @@ def test_a_missing_aiohttp_names_the_extra_when_the_server_is_used(monkeypatch):
         web.__wrapped__  # noqa: B018
 
 
+@pytest.mark.slow
 def test_a_non_local_bind_needs_a_token_and_clients_without_it_are_refused():
     with pytest.raises(ConfigError, match="^host 0.0.0.0: not a loopback address.*set the token option"):
         ServeConfig(host="0.0.0.0").check()
@@ -245,6 +251,7 @@ def test_a_non_local_bind_needs_a_token_and_clients_without_it_are_refused():
         asyncio.run(go(f"http://127.0.0.1:{port}/"))
 
 
+@pytest.mark.slow
 def test_vanished_and_slow_viewers_never_stall_the_others():
     header, messages = _frames_text(SAMPLES / "speech.fap")
     messages = messages[:150]
@@ -268,6 +275,7 @@ def test_vanished_and_slow_viewers_never_stall_the_others():
     assert len(stats["viewers"]) >= 1
 
 
+@pytest.mark.slow
 def test_the_viewer_count_is_bounded():
     async def go(base):
         async with aiohttp.ClientSession() as s:
@@ -281,6 +289,7 @@ def test_the_viewer_count_is_bounded():
         asyncio.run(go(srv.url))
 
 
+@pytest.mark.slow
 def test_a_file_source_plays_at_its_rate_and_loops():
     async def go(base, n):
         async with aiohttp.ClientSession() as s:
@@ -311,6 +320,7 @@ def _serve_cli(*args, stdin=None):
     return p, line.split(" at ", 1)[1].split(" ", 1)[0]
 
 
+@pytest.mark.slow
 def test_stdin_source_plays_a_piped_file_live_and_ctrl_c_ends_cleanly(tmp_path):
     record = tmp_path / "session.fap"
     with open(SAMPLES / "smile.fap") as f:
@@ -350,6 +360,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_tcp_source_takes_text_frames_and_answers_bad_lines():
     port = _free_port()
     header, messages = _frames_text(SAMPLES / "smile.fap")
@@ -373,6 +384,7 @@ def test_tcp_source_takes_text_frames_and_answers_bad_lines():
     assert [m["source_frame"] for m in got] == [0, 1]
 
 
+@pytest.mark.slow
 def test_recording_a_session_as_video_renders_what_was_played(tmp_path):
     header, messages = _frames_text(SAMPLES / "smile.fap")
     out = tmp_path / "rec.mp4"
@@ -384,6 +396,7 @@ def test_recording_a_session_as_video_renders_what_was_played(tmp_path):
     assert manifest["frames"] == 10
 
 
+@pytest.mark.slow
 def test_bad_serve_arguments_are_one_line():
     for args, expect in ((["nope.fap"], "no such .fap file"), (["tcp:99999"], "tcp:PORT"),
                          (["--host", "0.0.0.0"], "token option"), (["--record", "/nonexistent/x.fap"], "nonexistent")):

@@ -159,6 +159,7 @@ def _compare(ours: np.ndarray, theirs: np.ndarray, what: str, log) -> float:
     return score
 
 
+@pytest.mark.slow
 def test_viewer_follows_the_stream_and_matches_the_players_render():
     from live_server import running_server
 
@@ -222,6 +223,7 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
     assert still < score_paused - 0.02, (still, score_paused)
 
 
+@pytest.mark.slow
 def test_token_is_passed_on_to_the_glb_and_the_socket():
     from live_server import running_server
 
@@ -236,6 +238,7 @@ def test_token_is_passed_on_to_the_glb_and_the_socket():
             context.close()
 
 
+@pytest.mark.slow
 def test_the_viewer_plays_a_senders_sound_with_its_frames(tmp_path):
     """fapplay say --to: the page decodes the announced WAV and starts it when it draws the clip's frames."""
     import wave

@@ -29,6 +29,7 @@ def small(**kw):
     return PlayOptions(**kw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sample", SAMPLES, ids=lambda p: p.stem)
 def test_every_sample_plays_to_mp4(sample, tmp_path, bank):
     out = tmp_path / f"{sample.stem}.mp4"
@@ -63,6 +64,7 @@ def _tone(path, seconds, rate=16000):
         w.writeframes(data.tobytes())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("audio_seconds", [1.0, 9.0])
 def test_audio_is_padded_or_trimmed_to_the_video(tmp_path, bank, audio_seconds):
     wav = tmp_path / "tone.wav"
@@ -151,6 +153,7 @@ def test_mesh_export_npz_and_obj(tmp_path, bank):
     assert res.frames == 3
 
 
+@pytest.mark.slow
 def test_encode_then_play_reproduces_the_sequence(tmp_path, bank, fapplay):
     meshes = tmp_path / "orig.npz"
     play(ROOT / "samples" / "blink_turn.fap", None, PlayOptions(video=False, export_meshes=str(meshes)), bank=bank)

@@ -172,6 +172,7 @@ def _seq_error(bank, truth, **opts):
     return rows[0].rel, rows[0].fp
 
 
+@pytest.mark.slow
 def test_residual_never_worse_on_a_rig_bank_and_better_on_key_expressions(rigbank, keybank):
     for make in (ev.truth_sequence, ev.asymmetric_sequence, ev.new_expression_sequence):
         truth = make(rigbank, keybank, 120, 0)
@@ -254,6 +255,7 @@ def test_evaluation_sequences_and_floors(rigbank, keybank):
     assert rows["oracle, 4 regions, signed"].rel <= rows["oracle, 4 regions"].rel + 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sample", ["smile", "speech", "surprise", "blink_turn"])
 def test_residual_stays_plausible_on_partial_sample_streams(sample):
     """Real streams, most of them sending only some FAPs: with the residual step no vertex moves more than 1.5x
@@ -376,6 +378,7 @@ def test_a_bank_file_with_bad_stored_layout_weights_is_refused(keybank, tmp_path
         Bank.load(bad)
 
 
+@pytest.mark.slow
 def test_seed_check_reports_the_default_against_the_old_one_per_seed(tmp_path, capsys):
     import json
 

@@ -49,6 +49,7 @@ def test_importing_the_package_does_not_import_opengl():
     assert proc.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_auto_picks_a_working_platform_and_logs_it(tmp_path):
     platform, img, log = render_in_subprocess(tmp_path, "auto")
     assert platform in gl.PLATFORMS
@@ -59,6 +60,7 @@ def test_auto_picks_a_working_platform_and_logs_it(tmp_path):
     assert img.shape == (96, 128, 3)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(gl.probe("osmesa") is not None, reason="OSMesa is not installed")
 def test_existing_pyopengl_platform_is_honoured_and_platforms_agree(tmp_path):
     platform, img_osmesa, log = render_in_subprocess(tmp_path, "osmesa", env={"PYOPENGL_PLATFORM": "osmesa"})
@@ -73,6 +75,7 @@ def test_existing_pyopengl_platform_is_honoured_and_platforms_agree(tmp_path):
         assert (diff > 8).mean() < 0.002
 
 
+@pytest.mark.slow
 def test_renders_are_identical_across_processes_and_hash_seeds(tmp_path):
     _, a, _ = render_in_subprocess(tmp_path, "a", env={"PYTHONHASHSEED": "1"})
     _, b, _ = render_in_subprocess(tmp_path, "b", env={"PYTHONHASHSEED": "2"})
@@ -149,6 +152,7 @@ def test_unknown_platform_names_are_config_errors():
     assert "PYOPENGL_PLATFORM='glx'" in proc.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(gl.probe("osmesa") is not None, reason="OSMesa is not installed")
 def test_osmesa_renders_do_not_leak():
     # pyrender's shader cache never hit on OSMesa (its context key changes on every call), compiling and

@@ -41,6 +41,7 @@ def _lip_gap(bank, npz) -> np.ndarray:
     return pos[:, fp["2.2"], 1] - pos[:, fp["2.3"], 1]
 
 
+@pytest.mark.slow
 def test_say_makes_an_mp4_with_sound_and_moving_closing_lips(tmp_path, fapplay):
     out, fap, wav = tmp_path / "hello.mp4", tmp_path / "hello.fap", tmp_path / "hello.wav"
     r = fapplay("say", "Hello, I am a talking face.", "-o", out, "--fap", fap, "--wav", wav, "-q")
@@ -67,6 +68,7 @@ def test_say_makes_an_mp4_with_sound_and_moving_closing_lips(tmp_path, fapplay):
         assert gap[i] <= rest + 0.02 * mns, (p, gap[i], rest)
 
 
+@pytest.mark.slow
 def test_lipsync_with_a_transcript_and_without(tmp_path, fapplay):
     from fapstream.speech.espeak import synthesize, write_wav
 
@@ -106,6 +108,7 @@ def test_bad_speech_input_is_one_line(tmp_path, args, expect, fapplay):
     assert not (tmp_path / "x.fap").exists()
 
 
+@pytest.mark.slow
 def test_say_to_a_running_server_sends_frames_and_audio(fapplay):
     aiohttp = pytest.importorskip("aiohttp")
     from live_server import running_server

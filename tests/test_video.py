@@ -172,6 +172,7 @@ def _rss_mb():
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="needs /proc")
 def test_memory_does_not_grow_with_clip_length(tmp_path, mesh):
     faces, verts = mesh
@@ -199,6 +200,7 @@ def test_workers_auto_and_ranges():
     assert [len(r) for r in split_range(5, 5)] == [1] * 5
 
 
+@pytest.mark.slow
 def test_parallel_render_is_frame_for_frame_identical(tmp_path, mesh, monkeypatch):
     faces, verts = mesh
     monkeypatch.setattr(clip, "MIN_STEAL", 3)  # so this short clip is also split up by work stealing
@@ -225,6 +227,7 @@ def test_parallel_render_is_frame_for_frame_identical(tmp_path, mesh, monkeypatc
     assert leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_parallel_render_with_audio(tmp_path, mesh):
     faces, verts = mesh
     wav = tone(tmp_path / "tone.wav", 2.0)
@@ -235,6 +238,7 @@ def test_parallel_render_with_audio(tmp_path, mesh):
     assert abs(info.audio_duration - 1.2) < 1 / FPS
 
 
+@pytest.mark.slow
 def test_a_failing_worker_is_reported_and_leaves_nothing(tmp_path, mesh):
     faces, verts = mesh
     frames = np.stack([verts] * 20)
@@ -272,6 +276,7 @@ def _alive(pid):
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", [1, 2])
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_killing_a_render_leaves_no_output(tmp_path, sig, workers):
