@@ -128,7 +128,7 @@ def test_full_disk_leaves_nothing_and_is_not_fatal(folder, caplog):
     with caplog.at_level(logging.INFO, logger="fapstream.util.cache"):
         assert cached("toy", "k1", lambda: "v", save, Text.load, suffix=".txt") == "v"
     assert _names(folder) == []
-    assert any("No space left" in r.getMessage() for r in caplog.records)
+    assert any("no space left" in r.getMessage().lower() for r in caplog.records)
 
 
 def test_a_save_bug_is_a_warning_not_a_failure(folder, caplog):

@@ -308,16 +308,15 @@ def test_a_bank_with_no_entries_is_refused_before_any_work(tmp_path, head):
 
 @pytest.mark.slow
 def test_a_failed_write_leaves_nothing(tmp_path, head, monkeypatch):
-    import pygltflib
+    import fapstream.gltf.writer as writer
 
-    def broken(self, path):
-        Path(path).write_bytes(b"half")
+    def broken(self, fh, pad_to=1):  # the buffer is half written, then the write fails
+        fh.write(b"half")
         raise OSError("disk full")
 
-    monkeypatch.setattr(pygltflib.GLTF2, "save_binary", broken)
+    monkeypatch.setattr(writer._Packer, "write", broken)
     with pytest.raises(OSError, match="disk full"):
         write_gltf(tmp_path / "face.glb", head)
-    monkeypatch.setattr(pygltflib.GLTF2, "save_json", broken)
     with pytest.raises(OSError, match="disk full"):
         write_gltf(tmp_path / "face.gltf", head)
     assert os.listdir(tmp_path) == []

@@ -401,4 +401,4 @@ def test_seed_check_reports_the_default_against_the_old_one_per_seed(tmp_path, c
     seq = data["rigs"]["fapstream-head"]["sequence"]["per_seed"]
     assert seq[0]["old"] != seq[1]["old"]
     assert main(["eval", "--seed-check", "1,-2"]) == 2
-    assert "--seed-check: expected comma-separated non-negative integers, got '1,-2'" in capsys.readouterr().err
+    assert "--seed-check: expected comma-separated non-negative integers, got 1,-2" in capsys.readouterr().err

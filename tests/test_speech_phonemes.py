@@ -118,9 +118,11 @@ def test_espeak_silences_and_documented_choices():
     assert not phonemes.is_reduced("'A:")
 
 
-@pytest.mark.parametrize("symbol, alphabet", [("xyz", "espeak"), ("QQ", "arpabet"), ("", "espeak"), (":", "espeak"),
-                                              ("'", "espeak"), ("AX", "arpabet"), ("#@", "espeak")])
+@pytest.mark.parametrize("symbol, alphabet", [("\u00a7xyz", "espeak"), ("(en)", "espeak"), ("QQ", "arpabet"),
+                                              ("", "espeak"), (":", "espeak"), ("'", "espeak"), ("AX", "arpabet"),
+                                              ("#@", "espeak")])
 def test_unknown_symbols_raise_naming_the_symbol(symbol, alphabet):
+    # espeak-ng symbols outside the table map by articulation class (x... is velar); "\u00a7" starts no phoneme
     with pytest.raises(ValueError, match=repr(symbol).replace("'", ".")):
         viseme(symbol, alphabet)
 
@@ -468,8 +470,8 @@ def test_bad_arguments():
         phones_to_frames(ph, FPS, end_pad=-1)
     with pytest.raises(ValueError, match="start_pad"):
         phones_to_frames(ph, FPS, start_pad=math.inf)
-    with pytest.raises(ValueError, match="'qq'"):
-        phones_to_frames([Phone("qq", 0.0, 0.1)], FPS)
+    with pytest.raises(ValueError, match="'\u00a7q'"):  # qq would map by class now (uvular): no phoneme starts so
+        phones_to_frames([Phone("\u00a7q", 0.0, 0.1)], FPS)
     with pytest.raises(ValueError, match="Phone"):
         phones_to_frames([("p", 0.0, 0.1)], FPS)
     assert len(phones_to_frames([], FPS)) == frame_count([], FPS) >= 1

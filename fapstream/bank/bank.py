@@ -18,6 +18,7 @@ from ..errors import BankError, ConfigError
 from ..face.rig import Rig
 from ..mpeg4.fapu import Fapu, fapu_from_points
 from ..util.atomic import atomic_path
+from ..util.text import has_control, short_repr, shorten
 from .recipes import RIG, Recipes, check_resolvable, load_recipes, resolve
 from .regions import REGION_NAMES, region_weights
 
@@ -209,7 +210,7 @@ class Bank:
             "select_keys": np.array(list(self.select), dtype=str),
             "select_weights": np.array([self.select[k] for k in self.select],
                                        np.float64).reshape(len(self.select), self.K),
-            "json": np.array(json.dumps({"recipes": self.recipes, "meta": self.meta})),
+            "json": np.array(self._json_member(os.fspath(path))),
         }
         for name, data in self.__dict__.get("_layout_data", {}).items():
             if name != self.layout:  # the bank's own layout is `regions`
@@ -226,6 +227,14 @@ class Bank:
         with atomic_path(target) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, **arrays)
+
+    def _json_member(self, target: str) -> str:
+        """The ``json`` member: recipes and meta as strict JSON (a non-finite number would not load back)."""
+        try:
+            return json.dumps({"recipes": self.recipes, "meta": self.meta}, allow_nan=False)
+        except (TypeError, ValueError, RecursionError) as e:
+            raise BankError(f"{target}: the bank's recipes and metadata must be JSON values with finite numbers "
+                            f"({shorten(str(e))})") from None
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Bank":
@@ -260,9 +269,9 @@ class Bank:
             raise BankError(f"{path}: bank format version {version}; this fapstream reads version "
                             f"{FORMAT_VERSION} (rebuild it with `fapplay bank build`)")
         try:
-            extra = json.loads(text("json"))
-        except ValueError as e:
-            raise z.error("json", f"is not valid JSON ({str(e)[:80]})") from None
+            extra = json.loads(text("json"), parse_constant=_refuse_constant, parse_float=_finite_float)
+        except (ValueError, RecursionError) as e:  # RecursionError: nesting deeper than the decoder's stack
+            raise z.error("json", f"is not valid JSON with finite numbers ({shorten(str(e))})") from None
         if not isinstance(extra, dict) or not isinstance(extra.get("recipes", {}), dict) \
                 or not isinstance(extra.get("meta", {}), dict):
             raise z.error("json", "expected a JSON object with 'recipes' and 'meta' objects")
@@ -299,6 +308,8 @@ class Bank:
         for member in sorted(m for m in z.members if m.startswith("layout_") and m.endswith("_weights")):
             name = member[len("layout_"):-len("_weights")]
             names = text(f"layout_{name}_names", 1)
+            if not names:
+                raise z.error(f"layout_{name}_names", "a region layout needs at least one region, got none")
             weights = z.array(member, kinds="f", shape=(V, len(names)), finite=True).astype(np.float32)
             fit = z.array(f"layout_{name}_fit", kinds="f", shape=(len(fp_ids), len(names)), finite=True)
             for key, a in ((member, weights), (f"layout_{name}_fit", fit)):
@@ -344,7 +355,13 @@ class Bank:
             sv = np.asarray(self.skin_vertices)
             need(sv.size == 0 or (sv.min() >= 0 and sv.max() < V), "skin vertex index out of range")
         for k, v in self.select.items():
-            need(v.shape == (K,), f"select[{k}] must be ({K},)")
+            need(v.shape == (K,), f"select[{shorten(k)}] must be ({K},)")
+        for what, names in (("name", (self.name,)), ("units", (self.units,)), ("labels", self.labels),
+                            ("fp_ids", self.fp_ids), ("region_names", self.region_names),
+                            ("part_names", self.part_names), ("select keys", tuple(self.select))):
+            bad = next((n for n in names if not isinstance(n, str) or has_control(n)), None)
+            # names reach terminals, logs and glTF files: escape sequences in them would act on a terminal
+            need(bad is None, f"{what} {short_repr(bad)}: expected printable text (no control characters)")
         return self
 
 
@@ -437,6 +454,17 @@ def _selection_weights(rec: Recipes, labels: list[str], targets, rig_bank: bool,
                 continue
             out[f"{key}:{num}"] = w
     return out
+
+
+def _refuse_constant(name: str):
+    raise ValueError(f"{name} is not a finite number")
+
+
+def _finite_float(text: str) -> float:
+    value = float(text)
+    if not np.isfinite(value):  # 1e999 overflows to inf: it could not be written back as JSON
+        raise ValueError(f"{shorten(text)} overflows a float")
+    return value
 
 
 def _fp_sort_key(pid: str) -> tuple[int, int]:

@@ -72,21 +72,30 @@ class FapEncoder:
             yield self.frame(i, p)
 
 
-def encode_file(meshes: str, bank: Bank, output: str, fps: float | None = None, rotations: bool = True) -> int:
+def encode_file(meshes: str, bank: Bank | str, output: str, fps: float | None = None, rotations: bool = True) -> int:
     """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file.
 
-    The archive is checked before anything is read (:mod:`fapstream.util.npzio`) and streamed a frame at a
-    time, so its size does not matter; non-finite positions or fps are an error naming the file and member."""
+    ``bank`` is a Bank or a bank spec (loaded here, after the output is known to be neither the meshes nor the
+    bank's file). The archive is checked before anything is read (:mod:`fapstream.util.npzio`) and streamed a
+    frame at a time, so its size does not matter; non-finite positions or fps are an error naming the file and
+    member."""
     import os
 
     from ..errors import FapstreamError
     from ..mpeg4.fapfile import FPS_RANGE, write_fap
     from ..util.atomic import check_writable_folder
     from ..util.npzio import Npz
+    from ..util.paths import check_distinct
+    from .sources import BankSpec, load_bank
 
+    spec = None if isinstance(bank, Bank) else BankSpec.parse(bank)
+    # a spec names at most one file (the bank file, or a recipes file)
+    check_distinct({"meshes": meshes, "bank": (spec.files() or [None])[0] if spec is not None else None},
+                   {"output": output})
     if not os.path.isfile(meshes):
         raise FapstreamError(f"{meshes}: no such mesh file")
     check_writable_folder(output)
+    bank = bank if spec is None else load_bank(spec)
     with Npz(meshes, "mesh sequence", streamed=("positions",)) as z:
         if "positions" not in z:
             raise FapstreamError(f"{meshes}: expected an array 'positions' (frames x vertices x 3)")

@@ -94,7 +94,10 @@ def layout_data(bank, name: str) -> LayoutData:
     name = str(name)
     if name not in LAYOUTS:
         raise ConfigError(f"region layout {name!r}: expected one of {', '.join(LAYOUTS)}")
-    return LAYOUTS[name](bank)
+    data = LAYOUTS[name](bank)
+    if data.R == 0:  # a solver, an export or a picture of no regions has nothing to work on
+        raise ConfigError(f"bank {bank.name!r}: region layout {name} has no regions; expected at least one")
+    return data
 
 
 def fp_points(bank) -> dict[str, np.ndarray]:

@@ -27,6 +27,7 @@ __all__ = ["INTERNAL_ERROR", "SUBCOMMANDS", "build_parser", "main", "play_option
 
 INTERNAL_ERROR = 70  # EX_SOFTWARE
 MESSAGE_CHARS = 300  # an internal error's message, cut to one line of this length
+ERROR_CHARS = 1000  # a user error's line: long enough for any message, short enough when it quotes a binary file
 
 # the subcommands, in the order of their help: each module has add_parser(subparsers) and run(args)
 SUBCOMMANDS = {"eval": evaluate, "info": info, "bank": bank, "encode": encode, "batch": batch, "check": check,
@@ -65,7 +66,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except FapstreamError as e:
-        print(f"fapplay: error: {one_line(str(e))}", file=sys.stderr)  # one line, whatever a value held
+        print(f"fapplay: error: {one_line(str(e), ERROR_CHARS)}", file=sys.stderr)  # one line, whatever it quotes
         return 2
     except KeyboardInterrupt:
         print("fapplay: interrupted", file=sys.stderr)

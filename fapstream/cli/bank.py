@@ -71,8 +71,10 @@ def run(args) -> int:
 def export(args) -> int:
     """``bank export``: the bank as a glTF asset."""
     from ..gltf.writer import write_gltf
+    from ..pipeline.outputs import buffer_path
     from ..util.atomic import check_writable_folder
 
+    _check_distinct(args.bank, {"output": args.output, "output buffer": buffer_path(args.output)})
     check_writable_folder(args.output)  # before loading (or building) the bank
     from ..solvers.base import region_layout
 
@@ -88,12 +90,14 @@ def export(args) -> int:
 def build(args) -> int:
     """``bank build``: a bank from a rig and recipes."""
     from ..bank.bank import build_bank
+    from ..bank.recipes import BUILTIN, RIG
     from ..bank.sources import default_recipes, load_rig
     from ..util.atomic import check_writable_folder
 
+    recipes = args.recipes or default_recipes(args.rig)
+    _check_distinct(None, {"output": args.output}, recipes=None if recipes == RIG or recipes in BUILTIN else recipes)
     check_writable_folder(args.output)  # before the build, not after it
     rig = load_rig(args.rig)
-    recipes = args.recipes or default_recipes(args.rig)
     bank = build_bank(rig, recipes)
     bank.save(args.output)
     print_summary(args, f"wrote {args.output}: {bank.K} entries, {bank.V} vertices, {bank.P} feature points")
@@ -126,6 +130,7 @@ def preview(args) -> int:
     if args.regions is not None:
         return regions_preview(args)
     w, h = flag(parse_size, args.cell, "--cell")
+    _check_distinct(args.bank, {"output": args.output})
     check_writable_folder(args.output)  # before rendering every entry
     bank = load_bank(args.bank)
     contact_sheet(bank, args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
@@ -144,11 +149,23 @@ def regions_preview(args) -> int:
     unknown = [n for n in names if n not in known]
     if unknown or not names:
         raise ConfigError(f"--regions {args.regions}: expected all or a comma list of {', '.join(known)}")
+    _check_distinct(args.bank, {"output": args.output})
     check_writable_folder(args.output)
     bank = load_bank(args.bank)
     regions_picture(bank, args.output, names)
     print_summary(args, f"wrote {args.output}: region layouts {', '.join(names)}")
     return 0
+
+
+def _check_distinct(bank: str | None, outputs: dict, recipes: str | None = None) -> None:
+    """No output of an action is a file it reads (the bank spec ``bank``'s bank file or recipes, the ``recipes``
+    file of a build), or another output; before any work."""
+    from ..bank.sources import BankSpec
+    from ..util.paths import check_distinct
+
+    # a spec names at most one file (the bank file, or a recipes file)
+    check_distinct({"bank": (BankSpec.parse(bank).files() or [None])[0] if bank is not None else None,
+                    "recipes": recipes}, outputs)
 
 
 ACTIONS = {"build": build, "info": info, "preview": preview, "export": export}

@@ -9,6 +9,7 @@ import logging
 import sys
 
 from ..errors import ConfigError
+from ..util.text import OneLineFormatter, one_line
 
 EPILOG_MAIN = """\
 other commands (fapplay COMMAND --help for each):
@@ -51,8 +52,9 @@ def log_level(verbosity: int) -> int:
 def setup_logging(verbosity: int) -> None:
     """The ``fapstream`` logger writes ``fapplay: message`` lines to stderr at :func:`log_level`."""
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("fapplay: %(message)s" if verbosity <= 0 else
-                                           "fapplay: %(name)s: %(message)s"))
+    # one line a record, control characters escaped: a message may quote text from a file
+    handler.setFormatter(OneLineFormatter("fapplay: %(message)s" if verbosity <= 0 else
+                                          "fapplay: %(name)s: %(message)s"))
     root = logging.getLogger("fapstream")
     root.handlers[:] = [handler]
     root.setLevel(log_level(verbosity))
@@ -70,7 +72,7 @@ def add_verbosity(p: argparse.ArgumentParser) -> None:
 def print_summary(args, text: str) -> None:
     """The one-line summary of a command (not with --quiet)."""
     if args.verbosity >= 0:
-        print(f"fapplay: {text}", file=sys.stderr)
+        print(f"fapplay: {one_line(text)}", file=sys.stderr)
 
 
 def flag(parse, value, name: str):

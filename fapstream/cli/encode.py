@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from .common import BANK_HELP, add_verbosity, load_bank, print_summary
+from .common import BANK_HELP, add_verbosity, print_summary
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -29,6 +29,6 @@ def run(args) -> int:
     """Encode and write the stream."""
     from ..bank.encode import encode_file
 
-    n = encode_file(args.meshes, load_bank(args.bank), args.output, fps=args.fps, rotations=not args.no_rotations)
+    n = encode_file(args.meshes, args.bank, args.output, fps=args.fps, rotations=not args.no_rotations)
     print_summary(args, f"wrote {args.output}: {n} frames")
     return 0

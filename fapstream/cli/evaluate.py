@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..util.text import one_line
 from .common import add_verbosity, load_bank
 
 
@@ -34,30 +35,42 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def seed_list(text: str) -> list[int]:
-    """Seeds from a comma-separated list (argparse type)."""
+    """Seeds from a comma-separated list (argparse type), at most MAX_SEEDS of them."""
+    from ..solvers.evaluate import MAX_SEEDS
+
+    if text.count(",") >= MAX_SEEDS:  # before parsing a huge list
+        raise argparse.ArgumentTypeError(f"expected at most {MAX_SEEDS} seeds, got {text.count(',') + 1}")
     try:
         seeds = [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
         seeds = []
     if not seeds or any(x < 0 for x in seeds):
-        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected comma-separated non-negative integers, got {one_line(text, 80)}")
     return seeds
 
 
 def run(args) -> int:
     """Run the evaluation asked for and print its table."""
-    from ..solvers.evaluate import run_evaluation, seed_check, truth_evaluation
+    from ..solvers.evaluate import check_frames, check_plot_path, run_evaluation, seed_check, truth_evaluation
+    from ..util.paths import check_distinct
+    from ..util.progress import Progress
 
+    # before any work: the bounds, the plot's kind, and no output over the truth or the other output
+    check_frames(args.frames, "--frames")
+    check_plot_path(args.plot)
+    check_distinct({"truth": args.truth}, {"json": args.json, "plot": args.plot})
+    progress = Progress(enabled=False if args.verbosity < 0 else None)
     if args.truth:
         _, text = truth_evaluation(args.truth, load_bank(args.bank or "default"), seed=args.seed,
                                    json_path=args.json)
         print(text)
         return 0
     if args.seed_check:
-        _, text = seed_check(args.rig or ["default"], args.seed_check, frames=args.frames, json_path=args.json)
+        _, text = seed_check(args.rig or ["default"], args.seed_check, frames=args.frames, json_path=args.json,
+                             progress=progress)
         print(text)
         return 0
     _, text = run_evaluation(args.rig or ["default"], frames=args.frames, seed=args.seed, loo=not args.no_loo,
-                             json_path=args.json, plot_path=args.plot)
+                             json_path=args.json, plot_path=args.plot, progress=progress)
     print(text)
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..errors import ConfigError
 from .common import play_speech, speech_outputs
 
 
@@ -26,13 +27,18 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Recognise (or align), write and play."""
-    from ..speech.recognise import align, recognise_phones
+    from ..speech.recognise import align_or_recognise, recognise_phones
     from ..util.atomic import check_writable_folder, temporary_run_folder
+    from .say import check_speech_args
 
+    if args.text is not None and not args.text.strip():
+        raise ConfigError("--text: the transcript is empty; expected the words spoken (leave --text out for free "
+                          "phone recognition)")
+    check_speech_args(args, {"recording": args.audio, "config": args.config})
     for target in (args.output, args.fap):
         if target:
             check_writable_folder(target)
-    phones = align(args.audio, args.text) if args.text else recognise_phones(args.audio)
+    phones = align_or_recognise(args.audio, args.text) if args.text is not None else recognise_phones(args.audio)
     with temporary_run_folder("lipsync") as tmp:
         play_speech(args, phones, args.audio, tmp)
     return 0

@@ -39,7 +39,7 @@ def run(args) -> int:
         raise ConfigError("no output: give -o clip.mp4 (or --no-video with --export-meshes)")
     progress = Progress(enabled=False if (args.no_progress or args.verbosity < 0) else None)
     try:
-        res = play(args.file, args.output, opts, progress=progress)
+        res = play(args.file, args.output, opts, progress=progress, inputs={"config": args.config})
     finally:
         progress.finish()
     what = res.output or opts.export_meshes

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from .common import play_speech, print_summary, speech_outputs
+from .common import flag, play_speech, print_summary, speech_outputs
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -34,6 +34,7 @@ def run(args) -> int:
     from ..speech.espeak import synthesize, write_wav
     from ..util.atomic import check_writable_folder, temporary_run_folder
 
+    check_speech_args(args, {"config": args.config})
     for target in (args.output, args.fap, args.wav):
         if target:
             check_writable_folder(target)
@@ -48,3 +49,13 @@ def run(args) -> int:
             n = send_stream(args.to, fap, wav, token=args.token)
             print_summary(args, f"sent {n} frames and the audio to {args.to}")
     return 0
+
+
+def check_speech_args(args, inputs: dict) -> None:
+    """What say and lipsync check before any synthesis or recognition: --fps and --intensity in range, and no
+    output (-o and its side files, --fap, --wav) is an input (``inputs`` by role) or another output."""
+    from ..pipeline.speech import check_fps, check_intensity, check_speech_files
+
+    flag(check_fps, args.fps, "--fps")
+    flag(check_intensity, args.intensity, "--intensity")
+    check_speech_files(inputs, args.output, args.fap, getattr(args, "wav", None))

@@ -30,6 +30,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--host", default=d.host, help=f"address to listen on [{d.host}; anything else needs --token]")
     p.add_argument("--port", type=int, default=d.port, help=f"port [{d.port}; 0 = any free port]")
     p.add_argument("--token", help="a secret every client must send (?token=... or the X-Fapstream-Token header)")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="let WebSockets in from this web origin too (http://host:port; repeatable) [only the "
+                        "server's own pages]")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="answer requests for this host name too (repeatable) [loopback names and the --host "
+                        "address: other names are refused, against DNS rebinding]")
     p.add_argument("--loop", action="store_true", help="play a .fap SOURCE again and again")
     p.add_argument("--record", metavar="OUT.fap|OUT.mp4|OUT.glb",
                    help="write what was played when the session ends (.fap: the frames received, re-timed to a "
@@ -53,10 +59,16 @@ def run(args) -> int:
     from ..live.server import ServeConfig
     from ..live.session import serve
 
+    if args.record and args.config:
+        from ..live.session import record_files
+        from ..util.paths import check_distinct
+
+        check_distinct({"config": args.config}, record_files(args.record))  # the session checks the rest
     opts = play_options(args, "serve")
     config = ServeConfig(host=args.host, port=args.port, token=args.token, max_viewers=args.max_viewers,
                          max_senders=args.max_senders, max_message=args.max_message, max_audio=args.max_audio,
-                         queue_frames=args.queue)
+                         queue_frames=args.queue, allow_origin=tuple(args.allow_origin),
+                         allow_host=tuple(args.allow_host))
 
     def ready(url):
         hint = f"?token={args.token}" if args.token else ""

@@ -9,6 +9,7 @@ or dense targets, one animation); any glTF with that shape works.
 from __future__ import annotations
 
 import os
+import urllib.parse
 
 import numpy as np
 
@@ -28,7 +29,7 @@ class GltfFile:
         self.gltf = GLTF2().load(path)
         blob = self.gltf.binary_blob()
         if blob is None:  # .gltf: the side buffer
-            uri = self.gltf.buffers[0].uri
+            uri = urllib.parse.unquote(self.gltf.buffers[0].uri)  # a relative URI, percent-encoded
             with open(os.path.join(os.path.dirname(path), uri), "rb") as f:
                 blob = f.read()
         self.blob = blob

@@ -6,6 +6,10 @@ weight, so region-split targets are ``rho[:, r] * disp[k]``: with weight ``w[r, 
 is exactly the player's blend. Whole-face solutions (``R = 1``) play on split targets too (every region
 of an entry gets the same weight, and the region weights sum to 1). Targets that are zero everywhere
 (an entry that never moves a region) are left out.
+
+Bounds, checked before any delta is made: at most :data:`MAX_TARGETS` candidate targets (entries x regions,
+or entries), so a small bank file with many regions cannot ask for gigabytes of deltas; and at least one
+visible part with faces (:func:`drawn_parts`), since an asset without primitives shows nothing.
 """
 
 from __future__ import annotations
@@ -16,9 +20,11 @@ import numpy as np
 
 from ..bank.bank import Bank
 from ..errors import ConfigError
+from ..util.text import shorten
 
 SPLIT, WHOLE = "split", "whole"
 LAYOUTS = (SPLIT, WHOLE)
+MAX_TARGETS = 4096  # morph targets of one asset (entries x regions): engines and viewers slow down long before
 
 
 @dataclass(frozen=True)
@@ -46,13 +52,34 @@ class TargetLayout:
         rows = np.zeros(len(self), np.int64) if w.shape[1] == 1 else self.region
         return w[:, rows, self.entry]
 
-    def deltas(self, bank: Bank, field: np.ndarray) -> np.ndarray:
-        """(N, V, 3) float32 per-target deltas of a per-entry field (K, V, 3), split by region like the targets."""
-        out = np.empty((len(self), bank.V, 3), np.float32)
-        rho = np.asarray(bank.regions, np.float32)
-        for n, (k, r) in enumerate(zip(self.entry, self.region, strict=True)):
-            out[n] = field[k] if r < 0 else field[k] * rho[:, r, None]
-        return out
+    def delta(self, n: int, field: np.ndarray, rho: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """(V, 3) float32 delta of target ``n`` from a per-entry field (K, V, 3) and the region weights ``rho``
+        (V, R) float32, split by region like the target; ``rows``: only those vertices. One target at a time,
+        so an export holds the bank and its output, never every target's full-mesh delta."""
+        k, r = int(self.entry[n]), int(self.region[n])
+        d = field[k] if rows is None else field[k][rows]
+        if r < 0:
+            return np.asarray(d, np.float32)
+        w = rho[:, r] if rows is None else rho[rows, r]
+        return (d * w[:, None]).astype(np.float32, copy=False)
+
+
+def drawn_parts(bank: Bank, materials=None) -> list[tuple[int, str, object, np.ndarray]]:
+    """(part index, name, material, triangles (T, 3)) of every visible part with faces, as the renderer draws
+    them; ConfigError when there is none (hidden parts such as the cornea are left out)."""
+    from ..render.materials import material_for
+
+    face_part = bank.face_part if bank.face_part is not None else np.zeros(len(bank.faces), np.int64)
+    out = []
+    for p, name in enumerate(bank.part_names):
+        m = material_for(name, materials)
+        tris = bank.faces[face_part == p]
+        if m.visible and len(tris):
+            out.append((p, name, m, tris))
+    if not out:
+        raise ConfigError(f"bank {shorten(bank.name)!r}: nothing to draw: every part is hidden or has no faces, so a "
+                          "glTF asset of it would have no primitives (expected a visible part with triangles)")
+    return out
 
 
 def target_layout(bank: Bank, layout: str = SPLIT) -> TargetLayout:
@@ -60,20 +87,33 @@ def target_layout(bank: Bank, layout: str = SPLIT) -> TargetLayout:
     if layout not in LAYOUTS:
         raise ConfigError(f"morph target layout {layout!r}: choose one of {', '.join(LAYOUTS)}")
     if bank.K == 0:
-        raise ConfigError(f"bank {bank.name!r} has no entries: there is nothing to export as morph targets")
-    moves = np.abs(bank.disp).max(axis=2) > 0  # (K, V)
+        raise ConfigError(f"bank {shorten(bank.name)!r} has no entries: there is nothing to export as morph targets")
+    R = bank.regions.shape[1]
+    if R == 0:
+        raise ConfigError(f"bank {shorten(bank.name)!r}: region layout {shorten(bank.layout)} has no regions; expected "
+                          "at least one")
+    whole = layout == WHOLE or R == 1
+    candidates = bank.K if whole else bank.K * R
+    if candidates > MAX_TARGETS:
+        raise ConfigError(f"bank {shorten(bank.name)!r}: {bank.K:,} entries x {R:,} regions make {candidates:,} "
+                          f"morph targets; expected at most {MAX_TARGETS:,} (choose a layout with fewer regions, or "
+                          "whole-entry targets)")
+    drawn_parts(bank)
+    moves = np.zeros((bank.K, bank.V), bool)  # entry by entry: no temporary the size of every entry at once
+    for k in range(bank.K):
+        moves[k] = np.any(bank.disp[k] != 0, axis=1)
     names, entry, region = [], [], []
-    if layout == WHOLE or bank.regions.shape[1] == 1:
+    if whole:
         for k, label in enumerate(bank.labels):
             if moves[k].any():
                 names.append(label), entry.append(k), region.append(-1)
         layout = WHOLE
     else:
-        inside = np.asarray(bank.regions) > 0  # (V, R)
+        touched = moves.astype(np.float32) @ (np.asarray(bank.regions) > 0).astype(np.float32) > 0  # (K, R)
         for k, label in enumerate(bank.labels):
             for r, rname in enumerate(bank.region_names):
-                if (moves[k] & inside[:, r]).any():
+                if touched[k, r]:
                     names.append(f"{label}@{rname}"), entry.append(k), region.append(r)
     if not names:
-        raise ConfigError(f"bank {bank.name!r}: every entry equals the neutral; there is nothing to export")
+        raise ConfigError(f"bank {shorten(bank.name)!r}: every entry equals the neutral; there is nothing to export")
     return TargetLayout(tuple(names), np.array(entry, np.int64), np.array(region, np.int64), layout)

@@ -23,6 +23,7 @@ so it is a few kilobytes a second and plays on the asset ``fapplay bank export``
 from __future__ import annotations
 
 import os
+import urllib.parse
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,18 +31,18 @@ import numpy as np
 from .. import __version__
 from ..bank.bank import Bank
 from ..errors import ConfigError
-from ..render.materials import material_for
 from ..render.normals import VertexNormals
-from ..util.atomic import atomic_path, check_writable_folder
+from ..util.atomic import atomic_path, atomic_paths, check_writable_folder
 from . import GLTF_SUFFIXES
 from .skin import Skeleton, skeleton
-from .targets import SPLIT, TargetLayout, target_layout
+from .targets import SPLIT, TargetLayout, drawn_parts, target_layout
 
 FLOAT, UINT, USHORT, UBYTE = 5126, 5125, 5123, 5121
 ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER = 34962, 34963
 TRIANGLES = 4
 INTERPOLATIONS = ("LINEAR", "STEP")
 NORMAL_EPS = 1e-4  # normal deltas below this are left out of a target (invisible, and keeps targets sparse)
+MAX_BUFFER_BYTES = 1 << 30  # an asset's buffer (a .glb's BIN chunk, a .bin): checked as it grows, before any write
 _TYPE = {1: "SCALAR", 2: "VEC2", 3: "VEC3", 4: "VEC4", 16: "MAT4"}
 _COMPONENT = {np.dtype(np.float32): FLOAT, np.dtype(np.uint32): UINT, np.dtype(np.uint16): USHORT,
               np.dtype(np.uint8): UBYTE}
@@ -82,6 +83,9 @@ class _Packer:
         from pygltflib import BufferView
 
         data = np.ascontiguousarray(array).astype(array.dtype.newbyteorder("<"), copy=False).tobytes()
+        if self.size + len(data) > MAX_BUFFER_BYTES:
+            raise ConfigError(f"the glTF asset's buffer would exceed {MAX_BUFFER_BYTES / (1 << 30):g} GiB; expected "
+                              "fewer or sparser morph targets (a layout with fewer regions, or whole-entry targets)")
         pad = (-self.size) % 4
         if pad:
             self.chunks.append(b"\0" * pad)
@@ -108,6 +112,29 @@ class _Packer:
         """The buffer's bytes."""
         return b"".join(self.chunks)
 
+    def write(self, fh, pad_to: int = 1) -> None:
+        """Write the buffer's bytes to the open binary file ``fh`` piece by piece, zero-padded to ``pad_to``."""
+        for chunk in self.chunks:
+            fh.write(chunk)
+        fh.write(b"\0" * ((-self.size) % pad_to))
+
+
+def _write_glb(path: str, g, packer: _Packer) -> None:
+    """A binary glTF (header, JSON chunk, BIN chunk) written straight from the packer: no copy of the buffer."""
+    import struct
+
+    from pygltflib import Buffer
+
+    g.buffers = [Buffer(byteLength=packer.size)]
+    doc = g.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+    doc += b" " * ((-len(doc)) % 4)  # the BIN chunk's data starts 4-byte aligned
+    binary = packer.size + (-packer.size) % 4
+    with open(path, "wb") as fh:
+        fh.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(doc) + 8 + binary))
+        fh.write(struct.pack("<I4s", len(doc), b"JSON") + doc)
+        fh.write(struct.pack("<I4s", binary, b"BIN\0"))
+        packer.write(fh, 4)
+
 
 def _set_bounds(acc, a: np.ndarray) -> None:
     flat = a.reshape(len(a), -1).astype(np.float64)
@@ -125,29 +152,44 @@ def vertex_normals(bank: Bank, positions: np.ndarray, normals: VertexNormals | N
     return n
 
 
-def target_deltas(bank: Bank, layout: TargetLayout, n0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(N, V, 3) float32 position and normal deltas of the targets (normal deltas below NORMAL_EPS zeroed)."""
-    entry_normals = np.empty_like(bank.disp)
-    topology = VertexNormals(bank.faces, bank.V)
-    for k in range(bank.K):
-        entry_normals[k] = vertex_normals(bank, bank.neutral + bank.disp[k], topology) - n0
-    d_pos = layout.deltas(bank, np.asarray(bank.disp, np.float32))
-    d_nrm = layout.deltas(bank, entry_normals)
-    d_nrm[np.abs(d_nrm).max(axis=2) < NORMAL_EPS] = 0.0
-    return d_pos, d_nrm
+class TargetDeltas:
+    """The position and normal deltas of an asset's targets, made one target and one part at a time: the bank's
+    own fields (K, V, 3) are all that is held, never the (targets, V, 3) arrays a many-region layout would need."""
+
+    def __init__(self, bank: Bank, layout: TargetLayout, n0: np.ndarray):
+        self.layout = layout
+        self.disp = np.asarray(bank.disp, np.float32)
+        self.normals = np.empty_like(self.disp)  # (K, V, 3) per-entry normal deltas
+        topology = VertexNormals(bank.faces, bank.V)
+        for k in range(bank.K):
+            self.normals[k] = vertex_normals(bank, bank.neutral + bank.disp[k], topology) - n0
+        self.rho = np.asarray(bank.regions, np.float32)
+
+    def __len__(self) -> int:
+        return len(self.layout)
+
+    def __call__(self, t: int, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n, 3) float32 position and normal deltas of target ``t`` at vertices ``rows`` (normal deltas below
+        NORMAL_EPS zeroed)."""
+        d_pos = self.layout.delta(t, self.disp, self.rho, rows)
+        d_nrm = self.layout.delta(t, self.normals, self.rho, rows)
+        d_nrm[np.abs(d_nrm).max(axis=1) < NORMAL_EPS] = 0.0
+        return d_pos, d_nrm
 
 
-def _targets(packer: _Packer, d_pos: np.ndarray, d_nrm: np.ndarray) -> list[dict]:
-    """One primitive's targets as accessors, from its (N, n, 3) deltas: per target {"POSITION", "NORMAL"},
-    sparse where smaller; a target that does not move this primitive points at one shared zero accessor."""
+def _targets(packer: _Packer, deltas: TargetDeltas, ids: np.ndarray) -> list[dict]:
+    """One primitive's targets as accessors, from the deltas at its vertices ``ids``: per target {"POSITION",
+    "NORMAL"}, sparse where smaller; a target that does not move this primitive points at one shared zero
+    accessor."""
     from pygltflib import Accessor, AccessorSparseIndices, AccessorSparseValues, Sparse
 
     g = packer.gltf
-    n = d_pos.shape[1]
+    n = len(ids)
     zero = None
     out = []
-    for t in range(len(d_pos)):
-        rows = np.flatnonzero(np.any(d_pos[t] != 0, axis=1) | np.any(d_nrm[t] != 0, axis=1))
+    for t in range(len(deltas)):
+        d_pos, d_nrm = deltas(t, ids)
+        rows = np.flatnonzero(np.any(d_pos != 0, axis=1) | np.any(d_nrm != 0, axis=1))
         pair = {}
         if not len(rows):
             if zero is None:  # no buffer view: a zero-initialised accessor costs no bytes
@@ -157,7 +199,7 @@ def _targets(packer: _Packer, d_pos: np.ndarray, d_nrm: np.ndarray) -> list[dict
             pair = {"POSITION": zero, "NORMAL": zero}
         elif 28 * len(rows) < 24 * n:  # sparse: 4-byte index shared by both + 12 + 12, against 12 + 12 dense
             idx_view = packer.view(rows.astype(np.uint32))
-            for name, d in (("POSITION", d_pos[t]), ("NORMAL", d_nrm[t])):
+            for name, d in (("POSITION", d_pos), ("NORMAL", d_nrm)):
                 sparse = Sparse(count=len(rows), indices=AccessorSparseIndices(bufferView=idx_view, componentType=UINT),
                                 values=AccessorSparseValues(bufferView=packer.view(d[rows])))
                 acc = Accessor(byteOffset=None, componentType=FLOAT, count=n, type="VEC3", sparse=sparse)
@@ -166,8 +208,8 @@ def _targets(packer: _Packer, d_pos: np.ndarray, d_nrm: np.ndarray) -> list[dict
                 g.accessors.append(acc)
                 pair[name] = len(g.accessors) - 1
         else:
-            pair["POSITION"] = packer.accessor(d_pos[t], ARRAY_BUFFER, bounds=True)
-            pair["NORMAL"] = packer.accessor(d_nrm[t], ARRAY_BUFFER)
+            pair["POSITION"] = packer.accessor(d_pos, ARRAY_BUFFER, bounds=True)
+            pair["NORMAL"] = packer.accessor(d_nrm, ARRAY_BUFFER)
         out.append(pair)
     return out
 
@@ -228,11 +270,19 @@ def _animation(packer: _Packer, anim: Animation, layout: TargetLayout, sk: Skele
 def build_gltf(bank: Bank, animation: Animation | None = None, layout: str = SPLIT, weights_only: bool = False,
                extras: dict | None = None, materials=None, cull_back_faces: bool = True):
     """The asset as (pygltflib.GLTF2 without its buffer, buffer bytes); see the module docstring."""
+    g, packer = _build(bank, animation, layout, weights_only, extras, materials, cull_back_faces)
+    return g, packer.blob()
+
+
+def _build(bank: Bank, animation: Animation | None, layout: str, weights_only: bool, extras: dict | None, materials,
+           cull_back_faces: bool):
+    """(pygltflib.GLTF2 without its buffer, the :class:`_Packer` holding the buffer's pieces)."""
     from pygltflib import GLTF2, Asset, Attributes, Material, Mesh, Node, PbrMetallicRoughness, Primitive, Scene
 
     if weights_only and animation is None:
         raise ConfigError("a weights-only asset needs an animation")
-    tl = target_layout(bank, layout)
+    tl = target_layout(bank, layout)  # bounds the targets, and refuses a bank with nothing to draw
+    parts = drawn_parts(bank, materials)
     if animation is not None:
         tl.weights(animation.weights[:1])  # a layout that cannot play these weights fails before any work
     sk = skeleton(bank)
@@ -247,14 +297,9 @@ def build_gltf(bank: Bank, animation: Animation | None = None, layout: str = SPL
         g.nodes.append(Node(name="face", mesh=0))
     else:
         n0 = vertex_normals(bank, bank.neutral)
-        d_pos, d_nrm = target_deltas(bank, tl, n0)
-        face_part = bank.face_part if bank.face_part is not None else np.zeros(len(bank.faces), np.int64)
+        deltas = TargetDeltas(bank, tl, n0)
         prims = []
-        for p, name in enumerate(bank.part_names):
-            m = material_for(name, materials)
-            tris = bank.faces[face_part == p]
-            if not m.visible or not len(tris):
-                continue
+        for _, name, m, tris in parts:
             # each part holds only its own vertices (and their rows of every target): viewers such as three.js
             # build per-primitive morph textures, and a shared vertex set would be copied once per part
             ids, local = np.unique(tris.reshape(-1), return_inverse=True)
@@ -272,7 +317,7 @@ def build_gltf(bank: Bank, animation: Animation | None = None, layout: str = SPL
             prims.append(Primitive(attributes=attrs, indices=packer.accessor(local.astype(index_type),
                                                                              ELEMENT_ARRAY_BUFFER),
                                    material=len(g.materials) - 1,
-                                   targets=_targets(packer, d_pos[:, ids], d_nrm[:, ids]), mode=TRIANGLES))
+                                   targets=_targets(packer, deltas, ids), mode=TRIANGLES))
         g.nodes.append(Node(name="face", mesh=0, skin=0))
     g.meshes.append(Mesh(name="face", primitives=prims, weights=[0.0] * len(tl),
                          extras={"targetNames": list(tl.names), "vertexCount": bank.V}))
@@ -283,11 +328,15 @@ def build_gltf(bank: Bank, animation: Animation | None = None, layout: str = SPL
     g.scene = 0
     if animation is not None:
         _animation(packer, animation, tl, sk, face_node, first_joint)
-    return g, packer.blob()
+    return g, packer
 
 
 def write_gltf(path: str | os.PathLike, bank: Bank, animation: Animation | None = None, **kw) -> int:
-    """Write the asset of :func:`build_gltf` to ``path`` (.glb, or .gltf + NAME.bin), atomically; returns bytes."""
+    """Write the asset of :func:`build_gltf` to ``path`` (.glb, or .gltf + NAME.bin), atomically; returns bytes.
+
+    A ``.gltf`` and its ``.bin`` are one output: both are written to temporaries, then both replaced, so a
+    failed write leaves an existing pair exactly as it was. The buffer's URI is the ``.bin``'s name,
+    percent-encoded (a name with spaces, ``#`` or ``%`` is a valid relative URI)."""
     from pygltflib import Buffer
 
     path = os.fspath(path)
@@ -295,22 +344,22 @@ def write_gltf(path: str | os.PathLike, bank: Bank, animation: Animation | None 
     if ext not in GLTF_SUFFIXES:
         raise ConfigError(f"output {path}: a glTF asset ends in {' or '.join(GLTF_SUFFIXES)}")
     check_writable_folder(path)
-    g, blob = build_gltf(bank, animation, **kw)
+    args = {"layout": SPLIT, "weights_only": False, "extras": None, "materials": None, "cull_back_faces": True, **kw}
+    g, packer = _build(bank, animation, **args)
     if ext == ".glb":
-        g.buffers.append(Buffer(byteLength=len(blob)))
-        g.set_binary_blob(blob)
         with atomic_path(path) as tmp:
-            g.save_binary(tmp)
+            _write_glb(tmp, g, packer)
         return os.path.getsize(path)
     bin_path = os.path.splitext(path)[0] + ".bin"
-    g.buffers.append(Buffer(byteLength=len(blob), uri=os.path.basename(bin_path)))
-    with atomic_path(bin_path) as tmp:
-        with open(tmp, "wb") as f:
-            f.write(blob)
-    try:
-        with atomic_path(path) as tmp:
-            g.save_json(tmp)
-    except BaseException:  # the pair is one output: no buffer without its JSON
-        os.remove(bin_path)
-        raise
-    return os.path.getsize(path) + len(blob)
+    g.buffers = [Buffer(byteLength=packer.size, uri=buffer_uri(bin_path))]
+    with atomic_paths(bin_path, path) as (tmp_bin, tmp_json):  # the .gltf replaced last: it names the buffer
+        with open(tmp_bin, "wb") as f:
+            packer.write(f)
+        with open(tmp_json, "w", encoding="utf-8") as f:
+            f.write(g.gltf_to_json())
+    return os.path.getsize(path) + packer.size
+
+
+def buffer_uri(bin_path: str) -> str:
+    """The relative URI a ``.gltf`` names its buffer ``bin_path`` by: the file name, percent-encoded (RFC 3986)."""
+    return urllib.parse.quote(os.path.basename(bin_path), safe="")

@@ -6,7 +6,10 @@ released as it arrives, even after a stall on either side (the frames that bunch
 late, so they pass straight through instead of being spaced out again, which would keep the stall's delay
 for the rest of the session), and one that sends a burst (``cat clip.fap | fapplay serve -``) has its
 frames played at the stream's frame rate. A header line starts a new schedule. The queue is bounded: a
-sender that runs further ahead waits (back-pressure on its socket or pipe) rather than growing memory.
+sender that runs further ahead waits (back-pressure on its socket or pipe) rather than growing memory; a
+sender that goes away while it waits is let go (``alive``). A jump of more than ``MAX_GAP`` seconds of stream
+time between two frames (frame 0, then frame 10**6) restarts the schedule instead of holding the source for
+days, so a source's queue always plays out in at most its length times ``MAX_GAP``.
 """
 
 from __future__ import annotations
@@ -21,6 +24,12 @@ from ..mpeg4.fapfile import FapFrame
 log = logging.getLogger("fapstream.live")
 
 QUEUE_FRAMES = 1024  # frames a source may be ahead of playback (about 40 s at 25 fps)
+MAX_GAP = 2.0  # seconds of stream time between two frames beyond which the schedule starts again
+PUT_POLL = 0.25  # seconds between checks that a sender waiting for queue room is still there
+
+
+class SourceGone(ConnectionError):
+    """The sender went away while its frame waited for room in the queue."""
 
 
 class Pacer:
@@ -33,9 +42,24 @@ class Pacer:
         self._anchor: float | None = None  # perf_counter time of stream time 0
         self._task: asyncio.Task | None = None
 
-    async def put(self, frame: FapFrame, fps: float, restart: bool = False) -> None:
-        """Queue a frame that arrived now (waits while the queue is full); ``restart``: a new stream begins."""
-        await self.queue.put((frame, time.perf_counter(), fps, restart))
+    async def put(self, frame: FapFrame, fps: float, restart: bool = False,
+                  alive: Callable[[], bool] | None = None) -> None:
+        """Queue a frame that arrived now (waits while the queue is full); ``restart``: a new stream begins.
+        Raises SourceGone when ``alive()`` turns false while waiting."""
+        item = (frame, time.perf_counter(), fps, restart)
+        while True:
+            try:
+                self.queue.put_nowait(item)
+                return
+            except asyncio.QueueFull:
+                pass
+            if alive is not None and not alive():
+                raise SourceGone("the sender went away while its frames waited for playback")
+            try:
+                await asyncio.wait_for(self.queue.put(item), PUT_POLL)
+                return
+            except asyncio.TimeoutError:
+                continue
 
     def start(self) -> "Pacer":
         """Start releasing frames."""
@@ -59,7 +83,7 @@ class Pacer:
         origin = last = None  # the frame number at stream time 0; the last number released
         while True:
             frame, arrival, fps, restart = await self.queue.get()
-            if origin is None or restart or frame.number <= last:
+            if origin is None or restart or frame.number <= last or (frame.number - last) / fps > MAX_GAP:
                 origin, self._anchor = frame.number, arrival
             last = frame.number
             t = (frame.number - origin) / fps

@@ -12,9 +12,17 @@ then the same bytes.
 
 Safety: the server binds 127.0.0.1 unless told otherwise, and a non-loopback bind needs a token, which
 every request but the static files must then carry (``?token=...`` or the ``X-Fapstream-Token`` header).
+Every request's ``Host`` must be a loopback name, the bound address (any IP address when bound to all of
+them) or in the allow_host option, so a web page whose name was re-pointed at 127.0.0.1 (DNS rebinding)
+gets 421; a WebSocket whose ``Origin`` is not the server's own (a loopback name, the bound address or an
+allowed host, at the server's port) nor in the allow_origin option gets 403, so a page the user visits
+cannot drive or watch the face. Clients that send no ``Origin`` (not browsers: :mod:`.send`) are let in.
+Slots free as soon as a client goes; a client that stops answering the heartbeat ping (a half-open
+connection) is dropped. On shutdown every socket is closed with a short timeout.
 Viewers and senders are counted and bounded, an ingest message is bounded in size (aiohttp closes the
-socket with 1009 beyond it), and each viewer has a one-message mailbox that the newest frame overwrites:
-a slow or vanished viewer skips frames and never holds up the others or grows a queue.
+socket with 1009 beyond it), and each viewer has a mailbox of one message per source that the source's
+newest frame overwrites: a slow or vanished viewer skips frames and never holds up the others or grows a
+queue, and two sources' frames released at the same moment both reach a viewer that keeps up.
 """
 
 from __future__ import annotations
@@ -30,13 +38,14 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import urlsplit
 
 from ..errors import ConfigError, FapFormatError
 from ..mpeg4.fapfile import FrameFeed
 from ..util.checks import number
 from ..util.optional import optional, require
 from ..util.text import one_line
-from .pacing import QUEUE_FRAMES, Pacer
+from .pacing import QUEUE_FRAMES, Pacer, SourceGone
 from .solving import LiveSolver
 
 FEATURE = "the live server"
@@ -48,7 +57,13 @@ log = logging.getLogger("fapstream.live")
 WEB_DIR = Path(__file__).resolve().parent / "web"
 TOKEN_HEADER = "X-Fapstream-Token"
 VIEWER_MESSAGE = 4096  # viewers send nothing but small control messages
+FAST_BUFFER = 64 * 1024  # bytes waiting in a viewer's socket below which a frame is written to it at once
+CLOSE_TIMEOUT = 0.5  # seconds a socket is given to answer our close before it is cut
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+WILDCARD = ("0.0.0.0", "::", "")
+WS_PATHS = ("/ws", "/ingest")
 LATENCY_WINDOW = 100_000  # frames the latency figures are taken over
+REPLY_CHARS = 1000  # an error reply's message is one line cut there (a bad line may quote 64 KiB of tokens)
 
 
 def require_aiohttp(feature: str = FEATURE) -> None:
@@ -78,9 +93,22 @@ class ServeConfig:
     max_message: int = 64 * 1024  # bytes of one ingest text message
     max_audio: int = 16 << 20  # bytes of one audio clip a sender hands on to the viewers
     queue_frames: int = QUEUE_FRAMES
+    allow_origin: tuple[str, ...] = ()  # WebSocket origins let in besides the server's own (scheme://host:port)
+    allow_host: tuple[str, ...] = ()  # Host names served besides the loopback names and the bound address
+    heartbeat: float = 10.0  # seconds between pings; a client silent for 1.5 times that is dropped
 
     def check(self) -> "ServeConfig":
         """Raise ConfigError naming the setting that cannot be used."""
+        for origin in self.allow_origin:
+            parts = urlsplit(str(origin))
+            if parts.scheme not in ("http", "https") or not parts.hostname or parts.path not in ("", "/") \
+                    or parts.query or parts.fragment:
+                raise ConfigError(f"allow_origin {origin!r}: expected an origin such as http://example.org:8080 "
+                                  "(scheme, host and optional port, nothing after)")
+        for host in self.allow_host:
+            if not isinstance(host, str) or not host or any(c in host for c in "/ @?#") or host != host.strip():
+                raise ConfigError(f"allow_host {host!r}: expected a host name or address such as face.example")
+        number(self.heartbeat, float, 0.1, 3600.0, "heartbeat (seconds)")
         if not is_loopback(self.host) and not self.token:
             raise ConfigError(f"host {self.host}: not a loopback address, so anyone who can reach it could drive "
                               f"the face; set the token option (clients then send ?token=SECRET or the "
@@ -91,28 +119,114 @@ class ServeConfig:
         return self
 
 
+def host_name(host: str) -> str:
+    """The name part of a Host header (``[::1]:8765`` -> ``::1``, ``Face.Example.:80`` -> ``face.example``)."""
+    host = host.strip().lower()
+    if host.startswith("["):
+        return host[1:host.find("]")] if "]" in host else host
+    if host.count(":") == 1:
+        host = host.split(":", 1)[0]
+    return host.rstrip(".")
+
+
+def _is_ip(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+        return True
+    except ValueError:
+        return False
+
+
+class Guard:
+    """The Host and Origin checks of one server (its bound address and the allow options)."""
+
+    def __init__(self, config: ServeConfig):
+        self.bound = host_name(config.host) if ":" not in config.host else config.host.strip("[]").lower()
+        self.names = {*LOOPBACK_NAMES, self.bound, *(host_name(h) for h in config.allow_host)}
+        self.origins = {str(o).lower().rstrip("/") for o in config.allow_origin}
+
+    def host_ok(self, host: str | None) -> bool:
+        """True for no Host (not a browser), a loopback name or address, the bound address or an allowed host;
+        bound to every address, any IP address (a name there could be re-pointed, an address cannot)."""
+        if host is None:
+            return True
+        name = host_name(host)
+        if name in self.names or (_is_ip(name) and is_loopback(name)):
+            return True
+        return self.bound in WILDCARD and _is_ip(name)
+
+    def origin_ok(self, origin: str | None, port: int | None) -> bool:
+        """True for no Origin, an allowed origin, or the server's own: http(s) to a host :meth:`host_ok` takes,
+        at ``port`` (the port the request came in on)."""
+        if origin is None:
+            return True
+        if origin.lower().rstrip("/") in self.origins:
+            return True
+        try:
+            parts = urlsplit(origin)
+            given = parts.port or {"http": 80, "https": 443}.get(parts.scheme)
+        except ValueError:
+            return False
+        return parts.scheme in ("http", "https") and bool(parts.hostname) and given == port \
+            and self.host_ok(f"[{parts.hostname}]" if ":" in parts.hostname else parts.hostname)
+
+
 # the bounds ServeConfig.check holds these settings to
 LIMITS = {"max_viewers": (1, 1024), "max_senders": (1, 64), "max_message": (1024, 16 << 20),
           "max_audio": (1024, 256 << 20)}
 
 
-class Viewer:
-    """One viewer's socket and its mailbox of one message (the newest frame)."""
+async def send_text(ws, data: bytes) -> None:
+    """Send UTF-8 ``data`` as a text message (encoded once for every viewer, where aiohttp can take bytes)."""
+    send_frame = getattr(ws, "send_frame", None)
+    if send_frame is not None:
+        await send_frame(data, web.WSMsgType.TEXT)
+    else:
+        await ws.send_str(data.decode())
 
-    def __init__(self, ws, number: int):
+
+def text_frame(payload: bytes) -> bytes:
+    """``payload`` as one unmasked, uncompressed WebSocket text frame (RFC 6455 5.2): what a server sends."""
+    n = len(payload)
+    if n < 126:
+        head = bytes((0x81, n))
+    elif n < 1 << 16:
+        head = bytes((0x81, 126)) + n.to_bytes(2, "big")
+    else:
+        head = bytes((0x81, 127)) + n.to_bytes(8, "big")
+    return head + payload
+
+
+class Viewer:
+    """One viewer's socket and its mailbox: the newest frame of each source (at most one message a source).
+
+    A viewer that keeps up (nothing waiting in its mailbox, its socket's buffer nearly empty) gets a frame
+    written straight to its socket, the frame built once for every viewer: a hundred viewers then cost a
+    hundred writes, not a hundred task switches and encodings. Any other goes through the mailbox."""
+
+    def __init__(self, ws, number: int, transport=None):
         self.ws = ws
+        self.transport = transport  # the socket under ws (its viewers' WebSocket is uncompressed)
+        self._sending = False
         self.number = number
         self.sent = 0
         self.skipped = 0  # frames overwritten before this viewer took them
-        self._slot: str | None = None
+        self._slots: dict = {}  # source -> its newest frame message not yet sent
         self._audio: tuple[str, bytes] | None = None  # the newest audio clip: an announcement and its bytes
         self._event = asyncio.Event()
 
-    def offer(self, data: str) -> None:
-        """Put the newest frame in the mailbox (overwriting one not yet sent)."""
-        if self._slot is not None:
+    def offer(self, data: bytes, source=None, frame: bytes | None = None) -> None:
+        """Send the newest frame of ``source`` now (``frame``: ``data`` as a WebSocket frame) if this viewer
+        keeps up, else put it in the mailbox (overwriting that source's one not yet sent)."""
+        t = self.transport
+        if frame is not None and t is not None and not self._sending and not self._slots and self._audio is None \
+                and not self.ws.closed and not t.is_closing() and t.get_write_buffer_size() < FAST_BUFFER:
+            t.write(frame)
+            self.sent += 1
+            return
+        if self._slots.pop(source, None) is not None:
             self.skipped += 1
-        self._slot = data
+        self._slots[source] = data
         self._event.set()
 
     def offer_audio(self, announce: str, data: bytes) -> None:
@@ -123,15 +237,17 @@ class Viewer:
     async def run(self) -> None:
         """Send whatever is newest, as fast as this viewer takes it (audio before the frame it starts at)."""
         while not self.ws.closed:
+            self._sending = False
             await self._event.wait()
             self._event.clear()
+            self._sending = True
             audio, self._audio = self._audio, None
             if audio is not None:
                 await self.ws.send_str(audio[0])
                 await self.ws.send_bytes(audio[1])
-            data, self._slot = self._slot, None
-            if data is not None:
-                await self.ws.send_str(data)
+            frames, self._slots = self._slots, {}  # a frame offered meanwhile waits for the next round
+            for data in frames.values():
+                await send_text(self.ws, data)
                 self.sent += 1
 
 
@@ -144,8 +260,13 @@ class LiveServer:
         self.config = (config or ServeConfig()).check()
         self.recorder = recorder
         self.viewers: set[Viewer] = set()
-        self.senders = 0
-        self.latest: str | None = None
+        self.senders = 0  # connected senders (WebSocket and TCP)
+        self.playing_out = 0  # senders gone after a clean close whose queued frames still play (they keep a slot)
+        self.sockets: set = set()  # every open WebSocket, closed on shutdown
+        self.tasks: set = set()  # the tasks of other clients (TCP senders), cancelled on shutdown
+        self.closing = False  # shutting down: no draining, no new clients
+        self.guard = Guard(self.config)
+        self.latest: bytes | None = None  # the newest frame message, UTF-8
         self.latest_audio: tuple[str, bytes] | None = None
         self.audio_clips = 0
         self.latency = deque(maxlen=LATENCY_WINDOW)  # seconds from a frame's arrival to its message
@@ -155,19 +276,20 @@ class LiveServer:
         self._hello = json.dumps(live.hello(), separators=(",", ":"))
 
     # -- frames -------------------------------------------------------------------------------------
-    def push(self, frame, arrival: float) -> None:
-        """Solve a frame released at its time and hand it to every viewer."""
+    def push(self, frame, arrival: float, source=None) -> None:
+        """Solve a frame released at its time and hand it to every viewer (``source``: its mailbox key)."""
         now = time.perf_counter()
         if self._t0 is None:
             self._t0 = now
         msg = self.live.solve(frame, now - self._t0)
         lat = time.perf_counter() - arrival
         msg["latency_ms"] = round(lat * 1e3, 3)
-        data = json.dumps(msg, separators=(",", ":"))
+        data = json.dumps(msg, separators=(",", ":")).encode()
         self.latest = data
         self.latency.append(lat)
+        wire = text_frame(data)
         for v in self.viewers:
-            v.offer(data)
+            v.offer(data, source, wire)
         if self.recorder is not None:
             self.recorder.add(frame)
 
@@ -183,22 +305,23 @@ class LiveServer:
             v.offer_audio(announce, data)
 
     def pacer(self) -> Pacer:
-        """A new source's pacer, releasing into :meth:`push`."""
-        return Pacer(self.push, self.config.queue_frames).start()
+        """A new source's pacer, releasing into :meth:`push` under a key of its own."""
+        key = object()
+        return Pacer(lambda frame, arrival: self.push(frame, arrival, key), self.config.queue_frames).start()
 
-    async def feed_lines(self, feed: FrameFeed, pacer: Pacer, text: str, reply) -> None:
+    async def feed_lines(self, feed: FrameFeed, pacer: Pacer, text: str, reply, alive=None) -> None:
         """Parse ``text`` (lines of .fap text) into frames for ``pacer``; a bad line is reported through
-        ``reply(dict)`` (awaitable) and skipped."""
+        ``reply(dict)`` (awaitable) and skipped; ``alive()`` false while waiting for queue room: SourceGone."""
         for line in text.splitlines():
             headers = feed.headers
             try:
                 frame = feed.feed(line)
             except FapFormatError as e:
                 self.errors += 1
-                await reply({"type": "error", "line": e.line, "message": one_line(str(e))})
+                await reply({"type": "error", "line": e.line, "message": one_line(str(e), REPLY_CHARS)})
                 continue
             if frame is not None:
-                await pacer.put(frame, feed.header.fps, restart=feed.headers != headers)
+                await pacer.put(frame, feed.header.fps, restart=feed.headers != headers, alive=alive)
 
     async def _control(self, text: str, refuse) -> int | None:
         """A sender's JSON control message; returns the frame an announced audio clip starts at (else None)."""
@@ -206,6 +329,9 @@ class LiveServer:
             obj = json.loads(text)
         except json.JSONDecodeError as e:
             await refuse(f"expected a JSON control message, got invalid JSON ({e.msg} at character {e.pos})")
+            return None
+        except (ValueError, RecursionError) as e:  # an integer of over 4300 digits, nesting deeper than Python goes
+            await refuse(f"expected a JSON control message, got JSON that cannot be read ({one_line(e, 120)})")
             return None
         frame = obj.get("frame") if isinstance(obj, dict) else None
         if not isinstance(obj, dict) or obj.get("type") != "audio" or not isinstance(frame, int) or frame < 0:
@@ -223,14 +349,15 @@ class LiveServer:
 
         return {"frames": self.live.count, "latency_ms": {"median": q(0.5), "p99": q(0.99), "max": q(1.0)},
                 "viewers": [{"id": v.number, "sent": v.sent, "skipped": v.skipped} for v in self.viewers],
-                "senders": self.senders, "errors": self.errors, "audio_clips": self.audio_clips,
+                "senders": self.senders, "playing_out": self.playing_out, "errors": self.errors,
+                "audio_clips": self.audio_clips,
                 "rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
                 "rss_now_mb": _rss_now_mb()}
 
     # -- HTTP ---------------------------------------------------------------------------------------
     def app(self):
         """The aiohttp application."""
-        app = web.Application(middlewares=[self._auth_middleware()])
+        app = web.Application(middlewares=[self._guard_middleware(), self._auth_middleware()])
         app.router.add_get("/", self._index)
         app.router.add_get("/bank.glb", self._bank)
         app.router.add_get("/stats", self._stats)
@@ -238,6 +365,48 @@ class LiveServer:
         app.router.add_get("/ingest", self._ingest)
         app.router.add_static("/static/", WEB_DIR, follow_symlinks=False)
         return app
+
+    def _guard_middleware(self):
+        """Host on every request (DNS rebinding), Origin on the WebSockets (other web pages)."""
+        @web.middleware
+        async def guard(request, handler):
+            host = request.headers.get("Host")
+            if not self.guard.host_ok(host):
+                raise web.HTTPMisdirectedRequest(text=f"fapstream: Host {one_line(host)[:100]!r} is not this "
+                                                      "server's; expected a loopback name, the bound address or "
+                                                      "an allowed host\n")
+            origin = request.headers.get("Origin")
+            if request.path in WS_PATHS and origin is not None:
+                sock = request.transport.get_extra_info("sockname") if request.transport is not None else None
+                if not self.guard.origin_ok(origin, sock[1] if sock else None):
+                    raise web.HTTPForbidden(text=f"fapstream: a WebSocket from origin {one_line(origin)[:100]!r} "
+                                                 "is refused; expected this server's own origin or an allowed "
+                                                 "origin\n")
+            return await handler(request)
+        return guard
+
+    def _websocket(self, max_msg_size: int, compress: bool = True):
+        """A WebSocket with this server's heartbeat and close timeout (``compress``: accept permessage-deflate;
+        off for viewers, where deflating every frame once per viewer costs more than the bytes it saves)."""
+        return web.WebSocketResponse(heartbeat=self.config.heartbeat, max_msg_size=max_msg_size,
+                                     timeout=CLOSE_TIMEOUT, compress=compress)
+
+    async def close_all(self) -> None:
+        """Shutdown: refuse new clients, close every socket (going away), cut those that do not answer in time."""
+        self.closing = True
+        socks = list(self.sockets)
+
+        async def close(ws):
+            try:
+                await asyncio.wait_for(ws.close(code=1001, message=b"server shutting down"), CLOSE_TIMEOUT)
+            except (asyncio.TimeoutError, ConnectionError, RuntimeError):
+                pass
+
+        await asyncio.gather(*(close(ws) for ws in socks), return_exceptions=True)
+        for ws in socks:
+            req = getattr(ws, "_req", None)
+            if req is not None and req.transport is not None and not req.transport.is_closing():
+                req.transport.abort()
 
     def _auth_middleware(self):
         """Every request but the static files carries the token, when the server has one."""
@@ -262,48 +431,83 @@ class LiveServer:
         return web.json_response(self.stats())
 
     async def _viewer(self, request):
+        if self.closing:
+            raise web.HTTPServiceUnavailable(text="fapstream: the server is shutting down\n")
         if len(self.viewers) >= self.config.max_viewers:
             raise web.HTTPServiceUnavailable(text=f"fapstream: {self.config.max_viewers} viewers already watch "
                                                   "(the max_viewers limit)\n")
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=VIEWER_MESSAGE)
+        ws = self._websocket(VIEWER_MESSAGE, compress=False)
         await ws.prepare(request)
         self._numbers += 1
-        viewer = Viewer(ws, self._numbers)
-        await ws.send_str(self._hello)
-        if self.latest_audio is not None:
-            viewer.offer_audio(*self.latest_audio)
-        if self.latest is not None:
-            viewer.offer(self.latest)
-        self.viewers.add(viewer)
-        task = asyncio.get_running_loop().create_task(viewer.run())
+        viewer = Viewer(ws, self._numbers, request.transport)
+        self.sockets.add(ws)
+        task = None
         try:
+            await ws.send_str(self._hello)
+            self.viewers.add(viewer)  # frames after the hello
+            if self.latest_audio is not None:
+                viewer.offer_audio(*self.latest_audio)
+            if self.latest is not None:
+                viewer.offer(self.latest)
+            task = asyncio.get_running_loop().create_task(viewer.run())
             async for _ in ws:  # viewers only listen; reading keeps the close handshake and heartbeats working
                 pass
+        except ConnectionError:
+            pass  # a viewer gone before its hello: nothing to tell anyone
         finally:
             self.viewers.discard(viewer)
-            task.cancel()
-            try:
-                await task
-            except (asyncio.CancelledError, ConnectionError, RuntimeError):
-                pass  # a vanished viewer's last send fails; nothing to tell anyone
+            self.sockets.discard(ws)
+            if task is not None:
+                task.cancel()
+                try:
+                    await task
+                except (asyncio.CancelledError, ConnectionError, RuntimeError):
+                    pass  # a vanished viewer's last send fails; nothing to tell anyone
         return ws
 
+    def slots_full(self) -> bool:
+        """True when every sender slot is taken (connected senders, and gone ones whose frames still play)."""
+        return self.senders + self.playing_out >= self.config.max_senders
+
+    async def play_out(self, pacer: Pacer, clean: bool) -> None:
+        """After a sender left: play its queued frames if it closed cleanly (keeping its slot meanwhile; a
+        frame is held at most the pacer's MAX_GAP), else drop them; then stop its pacer."""
+        try:
+            if clean and not self.closing:
+                self.playing_out += 1
+                try:
+                    await pacer.drain()
+                finally:
+                    self.playing_out -= 1
+        finally:
+            await pacer.stop()
+
     async def _ingest(self, request):
-        if self.senders >= self.config.max_senders:
+        if self.closing:
+            raise web.HTTPServiceUnavailable(text="fapstream: the server is shutting down\n")
+        if self.slots_full():
             raise web.HTTPServiceUnavailable(text=f"fapstream: {self.config.max_senders} senders already connected\n")
         cfg = self.config
         # aiohttp bounds every message by the largest kind (an audio clip); text is held to max_message below
-        ws = web.WebSocketResponse(heartbeat=20.0, max_msg_size=max(cfg.max_message, cfg.max_audio))
+        ws = self._websocket(max(cfg.max_message, cfg.max_audio))
         await ws.prepare(request)
         self.senders += 1
+        self.sockets.add(ws)
         self._numbers += 1
         feed = FrameFeed(name=f"ingest#{self._numbers}", fps=self.live.fps)
         pacer = self.pacer()
         audio_at: int | None = None  # an audio announcement's frame, waiting for its bytes
+        clean = False  # the sender closed with a close handshake (not vanished, not timed out)
+
+        def alive():
+            return not ws.closed and request.transport is not None and not request.transport.is_closing()
 
         async def reply(obj):
-            if not ws.closed:
-                await ws.send_json(obj)
+            if alive():
+                try:
+                    await ws.send_json(obj)
+                except ConnectionError:  # the sender is gone: its answers go nowhere
+                    pass
 
         async def refuse(message):
             self.errors += 1
@@ -316,7 +520,7 @@ class LiveServer:
                 elif msg.type == web.WSMsgType.TEXT and msg.data.lstrip().startswith("{"):
                     audio_at = await self._control(msg.data, refuse)
                 elif msg.type == web.WSMsgType.TEXT:
-                    await self.feed_lines(feed, pacer, msg.data, reply)
+                    await self.feed_lines(feed, pacer, msg.data, reply, alive)
                 elif msg.type == web.WSMsgType.BINARY and audio_at is not None:
                     if msg.data[:4] == b"RIFF" and msg.data[8:12] == b"WAVE" and len(msg.data) <= cfg.max_audio:
                         self.relay_audio(msg.data, audio_at, feed.path, feed.header.fps)
@@ -327,13 +531,21 @@ class LiveServer:
                 elif msg.type == web.WSMsgType.BINARY:
                     await refuse(f"expected text messages (.fap lines), got {len(msg.data)} bytes of binary "
                                  "(audio goes after an {\"type\": \"audio\", \"frame\": N} message)")
-                elif msg.type == web.WSMsgType.ERROR:  # e.g. a message over aiohttp's limit: it closes with 1009
-                    self.errors += 1
-                    log.warning("%s: %s", feed.path, one_line(str(ws.exception())))
-            await pacer.drain()  # a sender that sent a burst and left still gets its frames played
+                elif msg.type == web.WSMsgType.ERROR:
+                    exc = ws.exception()
+                    if isinstance(exc, (asyncio.TimeoutError, ConnectionError)):  # heartbeat timeout, reset
+                        log.info("%s: gone (%s)", feed.path, one_line(str(exc)) or type(exc).__name__)
+                    else:  # e.g. a message over aiohttp's limit: it closes with 1009
+                        self.errors += 1
+                        log.warning("%s: %s", feed.path, one_line(str(exc)) or type(exc).__name__)
+            clean = ws.close_code in (1000, 1001) and ws.exception() is None
+        except (SourceGone, ConnectionError) as e:
+            log.info("%s: gone (%s)", feed.path, one_line(str(e)) or type(e).__name__)
         finally:
             self.senders -= 1
-            await pacer.stop()
+            self.sockets.discard(ws)
+            # a sender that sent a burst and left cleanly still gets its frames played
+            await self.play_out(pacer, clean)
         return ws
 
 

@@ -81,11 +81,17 @@ async def read_stdin(server, stream=None) -> None:
     def pump():  # a thread: reading a pipe blocks, and back-pressure blocks it too (a full queue)
         try:
             for line in iter(lambda: stream.readline(MAX_LINE_CHARS + 1), ""):
+                if server.closing:
+                    return
                 asyncio.run_coroutine_threadsafe(server.feed_lines(feed, pacer, line, reply), loop).result()
         except Exception as e:  # noqa: BLE001 - the server lives on; say why the input stopped
-            log.warning("<stdin>: %s", one_line(str(e)))
+            if not server.closing and not loop.is_closed():  # shutting down: the input stops with the session
+                log.warning("<stdin>: input stopped: %s", _reason(e))
         finally:
-            loop.call_soon_threadsafe(done.set)
+            try:
+                loop.call_soon_threadsafe(done.set)
+            except RuntimeError:  # the session is over and its loop closed: nobody waits for this any more
+                pass
 
     threading.Thread(target=pump, name="fapstream-stdin", daemon=True).start()
     try:
@@ -96,15 +102,25 @@ async def read_stdin(server, stream=None) -> None:
         await pacer.stop()
 
 
+def _reason(e: BaseException) -> str:
+    """Why an input stopped, in one line (some exceptions carry no message: then their kind)."""
+    text = one_line(str(e))
+    if isinstance(e, UnicodeDecodeError):
+        return f"expected text, got bytes that are not valid text ({text})"
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
 async def serve_tcp(server, port: int):
     """A TCP listener on 127.0.0.1:``port`` taking .fap text; returns the asyncio server."""
 
     async def handle(reader: asyncio.StreamReader, writer: asyncio.StreamWriter):
-        if server.senders >= server.config.max_senders:
+        if server.closing or server.slots_full():
             writer.write(b'{"type": "error", "line": null, "message": "too many senders"}\n')
             writer.close()
             return
         server.senders += 1
+        task = asyncio.current_task()
+        server.tasks.add(task)
         peer = writer.get_extra_info("peername")
         feed = FrameFeed(name=f"tcp:{peer[1] if peer else '?'}", fps=server.live.fps)
         pacer = server.pacer()
@@ -113,6 +129,7 @@ async def serve_tcp(server, port: int):
             writer.write((json.dumps(obj) + "\n").encode())
             await writer.drain()
 
+        clean = False
         try:
             while True:
                 try:
@@ -123,13 +140,15 @@ async def serve_tcp(server, port: int):
                     break
                 if not line:
                     break
-                await server.feed_lines(feed, pacer, line.decode("latin-1"), reply)
-            await pacer.drain()
-        except ConnectionError:
+                await server.feed_lines(feed, pacer, line.decode("latin-1"), reply,
+                                        lambda: not writer.is_closing())
+            clean = True
+        except ConnectionError:  # the sender is gone (reset, or went away while its frames waited)
             pass
         finally:
             server.senders -= 1
-            await pacer.stop()
+            server.tasks.discard(task)
             writer.close()
+            await server.play_out(pacer, clean)
 
     return await asyncio.start_server(handle, "127.0.0.1", port, limit=MAX_LINE_CHARS + 2)

@@ -1,4 +1,10 @@
-"""Summaries of .fap files (what ``fapplay info`` prints)."""
+"""Summaries of .fap files (what ``fapplay info`` prints).
+
+The text form shows what the file says (its name, the reader's warnings) through
+:func:`~fapstream.util.text.one_line`: control characters escaped, so a file cannot act on the terminal. A file
+that is not a .fap at all (a binary) fails with the reader's one-line error, the text it found cut to
+:data:`~fapstream.util.text.SHOWN_CHARS` characters.
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import FapFormatError
+from ..util.text import SHOWN_CHARS, one_line, shorten
 from .fapfile import open_fap
 from .faps import FAPS, N_FAPS
 
@@ -59,9 +67,9 @@ class FapInfo:
     def to_text(self) -> str:
         """A human-readable summary."""
         lines = [
-            f"file      {self.path}",
-            f"version   {self.version}",
-            f"name      {self.name}",
+            f"file      {one_line(self.path)}",
+            f"version   {one_line(self.version)}",
+            f"name      {one_line(self.name)}",
             f"fps       {self.fps:g}",
             f"frames    {self.frames} (header says {self.declared_frames}; numbers "
             f"{self.first_frame}..{self.last_frame})",
@@ -78,7 +86,7 @@ class FapInfo:
             elif n == 2:
                 lines.append(f"   2 expression             expressions {self.expressions}")
         for w in self.warnings:
-            lines.append(f"warning: {w}")
+            lines.append(f"warning: {one_line(w)}")
         return "\n".join(lines)
 
 
@@ -100,6 +108,19 @@ def fap_info(path: str | os.PathLike, strict: bool = False) -> FapInfo:
     seen = np.zeros(N_FAPS, bool)
     visemes: set[int] = set()
     expressions: set[int] = set()
+    try:
+        header, warnings, count, first, last = _read(path, strict, lo, hi, seen, visemes, expressions)
+    except FapFormatError as e:  # what a binary file holds, cut: the message stays one readable line
+        raise FapFormatError(e.path, e.line, shorten(e.found, SHOWN_CHARS), e.expected) from None
+    used = [int(i) + 1 for i in np.flatnonzero(seen)]
+    ranges = {n: (float(lo[n - 1]), float(hi[n - 1])) for n in used if n > 2}
+    return FapInfo(os.fspath(path), header.version, header.name, header.fps, count, header.nframes, first, last,
+                   used, ranges, sorted(visemes), sorted(expressions), warnings)
+
+
+def _read(path, strict: bool, lo: np.ndarray, hi: np.ndarray, seen: np.ndarray, visemes: set, expressions: set):
+    """The streaming pass of :func:`fap_info`: fills the arrays and sets; returns (header, warnings, frames,
+    first frame number, last frame number)."""
     first = last = None
     count = 0
     with open_fap(path, strict=strict) as reader:
@@ -115,8 +136,4 @@ def fap_info(path: str | os.PathLike, strict: bool = False) -> FapInfo:
                 visemes.update((fr.viseme.select1, fr.viseme.select2))
             if fr.expression is not None:
                 expressions.update((fr.expression.select1, fr.expression.select2))
-        header, warnings = reader.header, list(reader.warnings)
-    used = [int(i) + 1 for i in np.flatnonzero(seen)]
-    ranges = {n: (float(lo[n - 1]), float(hi[n - 1])) for n in used if n > 2}
-    return FapInfo(os.fspath(path), header.version, header.name, header.fps, count, header.nframes, first, last,
-                   used, ranges, sorted(visemes), sorted(expressions), warnings)
+        return reader.header, list(reader.warnings), count, first, last

@@ -49,6 +49,26 @@ def output_frame_count(first: int, last: int, fps_in: float, fps_out: float, sou
     return max(1, int(math.floor(duration * fps_out + 1e-9)))
 
 
+def frame_window(n: int, frames) -> tuple[int, int]:
+    """(start, end) output frames, end exclusive, of an ``n``-frame output that ``frames`` (START, END; None for
+    either end, negatives from the end) selects; ConfigError saying whether the range lies outside the output
+    or is empty (END not after START)."""
+    if frames is None:
+        return 0, n
+    start, end = frames
+    start = 0 if start is None else int(start)
+    end = n if end is None else int(end)
+    start += n if start < 0 else 0
+    end += n if end < 0 else 0
+    shown = f"frames {'' if frames[0] is None else frames[0]}:{'' if frames[1] is None else frames[1]}"
+    if not (0 <= start < n and 0 <= end <= n):
+        raise ConfigError(f"{shown}: outside the stream's {n} output frames (expected START:END within 0:{n})")
+    if start >= end:
+        raise ConfigError(f"{shown}: an empty range (output frames {start} up to {end}, end excluded); expected END "
+                          f"after START, such as {start}:{start + 1} for frame {start} alone")
+    return start, end
+
+
 def _lerp_high(a, b, s, kind):
     if a is None or b is None:
         return a if s < 0.5 else b

@@ -14,7 +14,7 @@ import os
 from ..util.jsonio import file_sha256
 from ..util.text import one_line
 from .batch_report import show_path
-from .config import Job
+from .config import Job, job_output_kind, output_side_files
 from .options import RESUME_IGNORES, PlayOptions
 from .provenance import manifest_path_for
 
@@ -63,23 +63,20 @@ def _recorded_frames(manifest: dict) -> int | None:
 
 
 def _has_sequence(job: Job) -> bool:
-    from ..render.writers import output_kind
-
     meshes = job.options.export_meshes
-    return bool(job.output and output_kind(job.output) == "png-sequence") or bool(meshes and "%" in meshes)
+    return bool(job.output and job_output_kind(job.output) == "png-sequence") or bool(meshes and "%" in meshes)
 
 
 def _output_files(job: Job, n: int):
     """(kind, path) of every file the job's outputs consist of, for ``n`` frames (lazily: ``n`` comes from a file)."""
-    from ..render.writers import output_kind
-
     if job.output:
-        kind = output_kind(job.output)
+        kind = job_output_kind(job.output)
         if kind == "png-sequence":
             folder, pattern = os.path.split(job.output)
             yield from (("png-frame", os.path.join(folder, pattern % i)) for i in range(n))
         else:
             yield kind, job.output
+            yield from (("side", side) for side in output_side_files(job.output).values())
     target = job.options.export_meshes
     if target:
         if "%" in target:
@@ -140,6 +137,12 @@ def _file_problem(kind: str, path: str, frames: int) -> str | None:
             return None
         elif kind == "npz":
             got = _npz_frames(path)
+        elif kind == "gltf":  # its animation's keyframes (a .gltf's buffer is read too: a missing one fails here)
+            from ..gltf.rebuild import GltfFile
+
+            got = GltfFile(path).frames()
+        elif kind == "side":  # a side file (a .gltf's buffer): its owner's check reads it
+            return None
         else:  # an OBJ frame: text whose every line ends in a newline, so a file cut mid-line shows it
             with open(path, "rb") as fh:
                 fh.seek(size - 1)

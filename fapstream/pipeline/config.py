@@ -13,7 +13,10 @@ Limits (besides the YAML reader's own, :mod:`fapstream.util.yamlio`): at most :d
 a batch file, and values in messages are cut to about 80 characters (:mod:`fapstream.util.text`).
 Before anything runs, :func:`check_paths` refuses a batch in which a job would write over a file that
 a job reads (its input, audio, bank or recipes file, or a file inside its rig folder) or that another
-job writes, comparing real paths (symlinks resolved).
+job writes, comparing real paths (symlinks resolved); an output's side files (a ``.gltf``'s ``.bin``) count.
+A job's output is any kind ``fapplay -o`` writes (the output table, :data:`fapstream.pipeline.outputs.OUTPUTS`:
+videos, GIF, PNG, PNG sequences, ``.glb``/``.gltf``), and the options that contradict it (``weights_only``
+with a rendered output) are found at load time, with the line.
 """
 
 from __future__ import annotations
@@ -208,7 +211,7 @@ def load_batch(path: str, base_options: PlayOptions | None = None) -> Batch:
         if out is None and opts.video:
             raise ConfigError(f"{path}:{jd.line}: {prefix}: missing output (or set video: false with export_meshes)")
         out = None if out is None else _resolve(parse_text(out, _Where(path, jd, "output", prefix + ".output")), base)
-        _check_kinds(out, opts.export_meshes, path, jd, defaults_doc, prefix)
+        _check_kinds(out, opts, path, jd, defaults_doc, prefix)
         name = _job_name(extra.get("name"), out or src, _Where(path, jd, "name", prefix + ".name"))
         if name in names:
             raise _Where(path, jd, "name", prefix + ".name").error(
@@ -238,19 +241,36 @@ def load_batch(path: str, base_options: PlayOptions | None = None) -> Batch:
     return batch
 
 
-def _check_kinds(output: str | None, meshes: str | None, path: str, jd, defaults_doc, prefix: str) -> None:
-    """The output's and the mesh export's kinds (from their names), checked now rather than when the job runs."""
+def job_output_kind(path: str) -> str:
+    """What a job's output is, by the output table play uses (:func:`fapstream.pipeline.outputs.output_for`): a
+    rendered kind (``video``, ``gif``, ``png``, ``png-sequence``) or an exporter's name (``gltf``); ConfigError
+    listing the kinds for any other name."""
+    from .outputs import RenderedOutput, output_for
+
+    handler = output_for(path)
+    return output_kind(path) if isinstance(handler, RenderedOutput) else handler.name
+
+
+def _check_kinds(output: str | None, opts: PlayOptions, path: str, jd, defaults_doc, prefix: str) -> None:
+    """The output's and the mesh export's kinds (from their names) and the options that contradict the output's
+    kind, checked now rather than when the job runs."""
     from .export import check_mesh_target
 
-    for key, value, check in (("output", output, output_kind), ("export_meshes", meshes, check_mesh_target)):
+    def where(key: str) -> _Where:
+        doc = jd if key in jd or key not in defaults_doc else defaults_doc
+        return _Where(path, doc, key, (prefix if doc is jd else "defaults") + "." + key)
+
+    for key, value, check in (("output", output, job_output_kind), ("export_meshes", opts.export_meshes,
+                                                                    check_mesh_target)):
         if value is None:
             continue
         try:
             check(value)
         except ConfigError as e:
-            doc = jd if key in jd else defaults_doc
-            where = _Where(path, doc, key, (prefix if doc is jd else "defaults") + "." + key)
-            raise where.error(str(e)) from None
+            raise where(key).error(str(e)) from None
+    if output is not None and opts.weights_only and job_output_kind(output) != "gltf":
+        raise where("weights_only").error(f"output {shorten(output, PATH_CHARS)}: the weights_only option makes a "
+                                          ".glb or .gltf animation; a rendered output needs the mesh")
 
 
 def _job_name(value, target: str, where: _Where) -> str:
@@ -340,7 +360,8 @@ def _job_files(job: Job, real: _RealPaths) -> tuple[list[_Use], list[_Use], list
             trees.append(_Use(job, "bank", f"{kind}: rig", rig_path))
     writes = []
     if job.output:
-        writes.append(_Use(job, "output", "output", job.output, pattern=output_kind(job.output) == "png-sequence"))
+        writes.append(_Use(job, "output", "output", job.output, pattern=job_output_kind(job.output) == "png-sequence"))
+        writes += [_Use(job, "output", role, side) for role, side in output_side_files(job.output).items()]
     if opts.export_meshes:
         target = opts.export_meshes
         writes.append(_Use(job, "export_meshes", "exported meshes", target,
@@ -349,6 +370,15 @@ def _job_files(job: Job, real: _RealPaths) -> tuple[list[_Use], list[_Use], list
     if target:
         writes.append(_Use(job, "output" if job.output else "export_meshes", "manifest", manifest_path_for(target)))
     return tuple([replace(u, real=real(u.path)) for u in uses] for uses in (reads, trees, writes))
+
+
+def output_side_files(output: str) -> dict[str, str]:
+    """The plain files writing ``output`` makes besides it, by role (a ``.gltf``'s ``output buffer``), as the output
+    table names them."""
+    from .outputs import output_for
+
+    files = output_for(output).files(output, 0)
+    return {role: p for role, p in files.items() if role != "output" and isinstance(p, str)}
 
 
 def check_paths(batch: Batch) -> None:
@@ -428,8 +458,8 @@ def _clash(batch: Batch, use: _Use, other: _Use, real: str, reading: bool) -> Co
     there = "" if other.path == use.path else f", named {shorten(other.path, PATH_CHARS)}"
     if tree:
         what = f"writes {shown} inside {owner} {other.role} folder{whose}"
-    elif use.role == "manifest":
-        what = f"its manifest {shown} would overwrite {owner} {other.role}{whose}"
+    elif use.role in ("manifest", "output buffer"):  # a side file of the output
+        what = f"its {use.role} {shown} would overwrite {owner} {other.role}{whose}"
     else:
         what = f"would overwrite {shown}, {owner} {other.role}{whose}"
     expected = ("expected outputs apart from every file a job reads" if reading

@@ -15,6 +15,7 @@ from ..bank.bank import Bank
 from ..errors import ConfigError
 from ..importers.meshio import write_obj
 from ..util.atomic import atomic_path
+from ..util.paths import Numbered
 
 
 def check_mesh_target(target: str) -> str:
@@ -30,6 +31,14 @@ def check_mesh_target(target: str) -> str:
             raise ConfigError(f"{target}: the pattern must hold one integer field such as %04d") from None
         return "obj"
     raise ConfigError(f"{target}: mesh export writes .npz or an OBJ pattern (out_%04d.obj)")
+
+
+def mesh_files(target: str, n_frames: int) -> dict:
+    """The files an export of ``n_frames`` frames to ``target`` writes, by role: the ``.npz``, or the OBJ pattern's
+    names for frames 0..n-1 (a :class:`~fapstream.util.paths.Numbered` set)."""
+    if check_mesh_target(target) == "obj":
+        return {"export_meshes": Numbered(target, n_frames)}
+    return {"export_meshes": target}
 
 
 def export_meshes(source, bank: Bank, target: str, fps: float) -> int:

@@ -3,12 +3,13 @@
 Each kind of output the player writes is an :class:`Output` registered for its extensions with
 :func:`register`: it checks a target before anything is solved (:meth:`Output.check`, whose result
 :func:`~fapstream.pipeline.prepare.prepare` keeps with the handler), says how many render processes it will
-start (:meth:`Output.workers`, so the player writes the bank file for them only when needed), and writes the
-solved frames (:meth:`Output.write`). Rendered outputs (the kinds of :data:`fapstream.render.writers.KINDS`:
-``.mp4`` and the other video containers, ``.gif``, ``.png`` — one frame, or a contact sheet of a clip — and
-``%04d.png`` sequences) share one handler over :func:`fapstream.render.render_clip`, checked by
-:func:`fapstream.render.writers.check_target`; exporters that write no pixels (an animated ``.glb``) register
-their own.
+start (:meth:`Output.workers`, so the player writes the bank file for them only when needed), names every file
+it writes (:meth:`Output.files`: a ``.gltf``'s buffer, a sequence's frames; what prepare keeps clear of the
+inputs) and writes the solved frames (:meth:`Output.write`). Rendered outputs (the kinds of
+:data:`fapstream.render.writers.KINDS`: ``.mp4`` and the other video containers, ``.gif``, ``.png`` — one frame,
+or a contact sheet of a clip — and ``%04d.png`` sequences) share one handler over
+:func:`fapstream.render.render_clip`, checked by :func:`fapstream.render.writers.check_target`; exporters
+that write no pixels (an animated ``.glb``) register their own.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from ..errors import ConfigError
 from ..gltf import GLTF_SUFFIXES
 from ..render.writers import SUFFIXES, audio_needs_video, check_target, output_kind, unknown_kind
 from ..util.atomic import check_writable_folder
+from ..util.paths import Numbered
 
 
 class Output:
@@ -40,6 +42,11 @@ class Output:
 
     def check_prepared(self, path: str, prepared) -> None:
         """Raise now if the loaded bank or the solver cannot make this output (after :meth:`check`)."""
+
+    def files(self, path: str, n_frames: int) -> dict:
+        """Every file writing ``path`` makes, by role (a path, or a :class:`~fapstream.util.paths.Numbered` set):
+        the output itself, and its side files."""
+        return {"output": path}
 
     def workers(self, path: str, n_frames: int, requested: int | None) -> int:
         """How many render processes :meth:`write` starts besides this one (0: none)."""
@@ -64,6 +71,11 @@ class RenderedOutput(Output):
             raise ConfigError(f"output {path}: the weights_only option makes a .glb or .gltf animation; a rendered "
                               "output needs the mesh")
         return target
+
+    def files(self, path: str, n_frames: int) -> dict:
+        """A ``%04d.png`` sequence: every name of the pattern in its folder (the frames written, and those of an
+        earlier, longer render, which the sequence writer removes)."""
+        return {"output": Numbered(path)} if output_kind(path) == "png-sequence" else {"output": path}
 
     def workers(self, path: str, n_frames: int, requested: int | None) -> int:
         """The processes render_clip starts (the same rule it applies); this process renders the first range."""
@@ -136,6 +148,10 @@ class GltfOutput(Output):
         if o.audio is not None:
             raise audio_needs_video(path)
 
+    def files(self, path: str, n_frames: int) -> dict:
+        """The asset, and a ``.gltf``'s buffer beside it."""
+        return {"output": path, "output buffer": buffer_path(path)}
+
     def check_prepared(self, path: str, prepared) -> None:
         """The bank has targets to export, in a layout the solver's weights play on."""
         from ..gltf.targets import target_layout
@@ -166,6 +182,13 @@ class GltfOutput(Output):
         write_gltf(path, prepared.solver.bank, anim, layout=self._layout(prepared), weights_only=o.weights_only,
                    extras=extras)
         return 0
+
+
+def buffer_path(path: str) -> str | None:
+    """The side buffer a glTF asset at ``path`` writes: ``NAME.bin`` beside a ``.gltf`` (None for a ``.glb``), as
+    :func:`fapstream.gltf.writer.write_gltf` names it."""
+    stem, ext = os.path.splitext(os.fspath(path))
+    return stem + ".bin" if ext.lower() == ".gltf" else None
 
 
 OUTPUTS: dict[str, Output] = {}

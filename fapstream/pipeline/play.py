@@ -27,7 +27,7 @@ from ..util.jsonio import write_json
 from .frames import FAILED
 from .options import PlayOptions
 from .prepare import Prepared, prepare_checked, report_warnings
-from .provenance import manifest_path_for, play_manifest
+from .provenance import play_manifest
 
 __all__ = ["PlayOptions", "PlayResult", "play", "run_prepared"]
 
@@ -89,16 +89,18 @@ class _Solving:
 
 
 def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options: PlayOptions | None = None,
-         progress: Callable[[str, int, int], None] | None = None, bank: Bank | None = None) -> PlayResult:
+         progress: Callable[[str, int, int], None] | None = None, bank: Bank | None = None,
+         inputs: dict | None = None) -> PlayResult:
     """Play a .fap file into ``output`` (kind by extension, see :mod:`~fapstream.pipeline.outputs`) and/or
     exported meshes. ``progress(phase, done, total)`` is called as frames are solved ("solve") and
-    rendered ("render"; "write" for outputs that render nothing)."""
+    rendered ("render"; "write" for outputs that render nothing). ``inputs`` names, by role, other files the
+    caller read (a config file): like the stream, the bank and the audio, no output may be one of them."""
     t0 = time.perf_counter()
     opts = (options or PlayOptions()).check()
     output = None if output is None or not opts.video else os.fspath(output)
     if opts.video and output is None:
         raise ConfigError("no output given, and the video option is on")
-    prepared = prepare_checked(fap_path, opts, bank=bank, output=output)
+    prepared = prepare_checked(fap_path, opts, bank=bank, output=output, inputs=inputs)
     report_warnings(prepared)
     return run_prepared(prepared, output, progress, t0)
 
@@ -124,8 +126,7 @@ def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: floa
         return call
 
     workers_used = 0
-    target = output or opts.export_meshes
-    mpath = manifest_path_for(target) if target else None
+    mpath = prepared.manifest
     if mpath is not None:
         check_writable_folder(mpath)  # before any work: a manifest that cannot be written must not fail at the end
         # an old manifest must not describe the new output if this run fails half-way (--resume then re-renders)

@@ -1,10 +1,11 @@
 """Preparing a play: everything that can be checked, checked before any frame is solved.
 
 :func:`prepare` reads the stream's summary (one streaming pass that validates the whole file), fixes
-the output frame rate and range, checks the outputs (folder, kind, codec, audio: the output handler's
-check, kept with the handler), loads the bank, makes the solver and the render settings, and returns a
-:class:`Prepared`: what ``play``, golden checks, batch jobs and (later) the live server and exporters
-build on. :meth:`Prepared.solve` solves the chosen frames into a
+the output frame rate and range, keeps every file the play writes (the output and its side files, exported
+meshes, the manifest) clear of every file it reads and of each other (:func:`play_files`), checks the outputs
+(folder, kind, codec, audio: the output handler's check, kept with the handler), loads the bank, makes the
+solver and the render settings, and returns a :class:`Prepared`: what ``play``, golden checks, batch jobs and
+(later) the live server and exporters build on. :meth:`Prepared.solve` solves the chosen frames into a
 :class:`~fapstream.pipeline.frames.SolvedStream`; :meth:`Prepared.source` reads solved frames back as meshes.
 """
 
@@ -20,35 +21,21 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..bank.bank import Bank
-from ..bank.sources import load_bank
-from ..errors import ConfigError, FapstreamError
+from ..bank.sources import BankSpec, load_bank
+from ..errors import FapstreamError
 from ..mpeg4.fapfile import FapFrame, open_fap
 from ..mpeg4.faps import FAPS
 from ..mpeg4.info import FapInfo, fap_info
-from ..mpeg4.timeline import output_frame_count, resample
+from ..mpeg4.timeline import frame_window, output_frame_count, resample
 from ..render.settings import CameraSettings, RenderSettings
 from ..solvers.base import Solver, make_solver
 from ..util.atomic import check_writable_folder
+from ..util.paths import check_distinct
 from .frames import SolvedFrames, SolvedStream, ignored_faps, new_stream, solve_into
 from .options import PlayOptions
+from .provenance import manifest_path_for
 
 log = logging.getLogger("fapstream.pipeline")
-
-
-def frame_range(n: int, frames) -> tuple[int, int]:
-    """(start, end) output frames of an n-frame clip that ``frames`` (START:END, negatives from the end) selects."""
-    if frames is None:
-        return 0, n
-    start, end = frames
-    start = 0 if start is None else int(start)
-    end = n if end is None else int(end)
-    if start < 0:
-        start += n
-    if end < 0:
-        end += n
-    if not 0 <= start < end <= n:
-        raise ConfigError(f"frames {frames[0]}:{frames[1]}: outside the stream's {n} output frames")
-    return start, end
 
 
 def stream_range(fap_path: str, opts: PlayOptions) -> tuple[int, int, FapInfo]:
@@ -59,7 +46,7 @@ def stream_range(fap_path: str, opts: PlayOptions) -> tuple[int, int, FapInfo]:
     if info.frames == 0:
         raise FapstreamError(f"{fap_path}: the stream has no frames")
     n_all = output_frame_count(info.first_frame, info.last_frame, info.fps, output_fps(opts, info), source=fap_path)
-    start, end = frame_range(n_all, opts.frames)
+    start, end = frame_window(n_all, opts.frames)  # says whether a range is outside the stream or empty
     return start, end, info
 
 
@@ -113,6 +100,7 @@ class Prepared:
     output: str | None = None  # the output checked
     handler: object | None = None  # its handler, a fapstream.pipeline.outputs.Output
     target: object | None = None  # what the handler's check returned (a rendered output's render.writers.Target)
+    manifest: str | None = None  # where the play's manifest goes (beside the output, else the exported meshes)
 
     @property
     def n(self) -> int:
@@ -157,15 +145,39 @@ class Prepared:
         return SolvedFrames(stream, bank=self.bank)
 
 
+def manifest_for(output: str | None, opts: PlayOptions) -> str | None:
+    """Where a play's manifest goes: beside its output, else beside its exported meshes (None: neither)."""
+    target = output or opts.export_meshes
+    return manifest_path_for(target) if target else None
+
+
+def play_files(fap: str, opts: PlayOptions, output: str | None, handler, n_frames: int, bank_read: bool = True,
+               inputs: dict | None = None) -> tuple[dict, dict]:
+    """(inputs, outputs) of a play by role, for :func:`~fapstream.util.paths.check_distinct`: the stream, the bank's
+    file (when it is read: ``bank_read``), the audio and ``inputs`` (a config file); the output and its side files,
+    the exported meshes and the manifest."""
+    # a bank spec names at most one file (the bank file, or a recipes file)
+    bank_file = (BankSpec.parse(opts.bank).files() or [None])[0] if bank_read else None
+    ins = {"stream": fap, "bank": bank_file, "audio": opts.audio, **(inputs or {})}
+    outs = dict(handler.files(output, n_frames)) if handler is not None else {}
+    if opts.export_meshes:
+        from .export import mesh_files
+
+        outs.update(mesh_files(opts.export_meshes, n_frames))
+    outs["manifest"] = manifest_for(output, opts)
+    return ins, outs
+
+
 def prepare(fap_path: str | os.PathLike, options: PlayOptions | None = None, bank: Bank | None = None,
-            output: str | None = None, render: bool | None = None) -> Prepared:
-    """Check options, the stream and ``output`` (kind, folder, codec, audio), load the bank, make the solver and
-    (when rendering: ``render``, default whether there is an output) the render settings."""
-    return prepare_checked(fap_path, (options or PlayOptions()).check(), bank, output, render)
+            output: str | None = None, render: bool | None = None, inputs: dict | None = None) -> Prepared:
+    """Check options, the stream and ``output`` (kind, folder, codec, audio; no output is an input: ``inputs`` adds
+    files the caller read, such as a config file, by role), load the bank, make the solver and (when rendering:
+    ``render``, default whether there is an output) the render settings."""
+    return prepare_checked(fap_path, (options or PlayOptions()).check(), bank, output, render, inputs)
 
 
 def prepare_checked(fap_path: str | os.PathLike, opts: PlayOptions, bank: Bank | None = None,
-                    output: str | None = None, render: bool | None = None) -> Prepared:
+                    output: str | None = None, render: bool | None = None, inputs: dict | None = None) -> Prepared:
     """:func:`prepare` for options :meth:`PlayOptions.check` returned (a play checks them itself first)."""
     t0 = time.perf_counter()
     fap = os.fspath(fap_path)
@@ -176,6 +188,7 @@ def prepare_checked(fap_path: str | os.PathLike, opts: PlayOptions, bank: Bank |
     from .outputs import output_for
 
     handler = output_for(output) if output is not None else None
+    check_distinct(*play_files(fap, opts, output, handler, end - start, bank_read=bank is None, inputs=inputs))
     # the handler's check covers the audio of a rendered output (probed once, there)
     target = handler.check(output, end - start, _Checking(opts)) if handler is not None else None
     if opts.audio is not None and handler is None:
@@ -194,7 +207,7 @@ def prepare_checked(fap_path: str | os.PathLike, opts: PlayOptions, bank: Bank |
     settings = render_settings(opts) if render else None
     skipped = ignored_faps(bank, info.faps_used, solver.movable)
     prepared = Prepared(fap, opts, info, fps, start, end, bank, label, solver, settings, framing_vertices(bank),
-                        skipped, output=output, handler=handler, target=target)
+                        skipped, output=output, handler=handler, target=target, manifest=manifest_for(output, opts))
     if handler is not None:
         handler.check_prepared(output, prepared)
     prepared.seconds = time.perf_counter() - t0

@@ -2,7 +2,8 @@
 
 What follows once phone timings are known (synthesised from text or recognised in a recording): the stream
 goes to a .fap file (the ``fap`` argument, a ``.fap`` output, or a working folder when neither keeps it), and a
-player output (video, images, glTF) is played from that stream with the audio as its sound.
+player output (video, images, glTF) is played from that stream with the audio as its sound. No output may be an
+input or another output (:func:`check_speech_files`, which the commands also run before synthesis or recognition).
 """
 
 from __future__ import annotations
@@ -12,13 +13,14 @@ import os
 from dataclasses import dataclass, replace
 from typing import Iterable
 
+from ..mpeg4.fapfile import FPS_RANGE
 from ..speech.stream import write_phones_fap
 from ..speech.timing import Phone
 from ..util.atomic import temporary_run_folder
 from .options import FieldWhere, PlayOptions, Where
 from .play import PlayResult, play
 
-__all__ = ["INTENSITY_RANGE", "SpeechPlay", "check_intensity", "play_phones"]
+__all__ = ["INTENSITY_RANGE", "SpeechPlay", "check_fps", "check_intensity", "check_speech_files", "play_phones"]
 
 INTENSITY_RANGE = (0.0, 2.0)  # 0: mumbled, 1: as spoken, 2: exaggerated
 
@@ -41,6 +43,35 @@ def check_intensity(value, where: Where | None = None) -> float:
     return float(value)
 
 
+def check_fps(value, where: Where | None = None) -> float:
+    """The stream's frame rate, checked to be a finite number in the .fap format's range (a ConfigError naming
+    ``where``), before any synthesis or recognition."""
+    lo, hi = FPS_RANGE
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+        raise (where or FieldWhere("fps")).error(f"expected frames per second, {lo:g} to {hi:g}, got {value!r}")
+    return float(value)
+
+
+def check_speech_files(inputs: dict, output: str | os.PathLike | None, fap: str | os.PathLike | None = None,
+                       wav: str | os.PathLike | None = None) -> None:
+    """Before any work: no output of a speech run (``output`` and its side files, the ``fap`` stream, the
+    synthesised ``wav``) is one of ``inputs`` (role -> path: the recording, a config file) or another output."""
+    from ..util.paths import check_distinct
+
+    outs: dict = {}
+    if output is not None:
+        output = os.fspath(output)
+        if is_fap_path(output):
+            outs["output"] = output
+        else:
+            from .outputs import output_for
+
+            outs.update(output_for(output).files(output, 1))  # its side files (a .gltf's buffer) too
+    outs["stream output"] = fap
+    outs["audio output"] = wav
+    check_distinct(inputs, outs)
+
+
 def is_fap_path(path: str | os.PathLike | None) -> bool:
     """True for a path that names a .fap stream (any case) rather than a player output."""
     return path is not None and os.fspath(path).lower().endswith(".fap")
@@ -54,8 +85,10 @@ def play_phones(phones: Iterable[Phone], audio: str | os.PathLike | None, output
     (``speech.fap``; kept, so a caller can send it on) or to a temporary folder removed on return."""
     phones = list(phones)
     intensity = check_intensity(intensity)
+    fps = check_fps(fps)
     output = None if output is None else os.fspath(output)
     fap = None if fap is None else os.fspath(fap)
+    check_speech_files({"audio": audio}, output, fap)
     with contextlib.ExitStack() as stack:
         stream = fap or (output if is_fap_path(output) else None)
         kept = stream
@@ -64,7 +97,7 @@ def play_phones(phones: Iterable[Phone], audio: str | os.PathLike | None, output
             stream = os.path.join(folder, "speech.fap")
             kept = stream if workdir is not None else None
         write_phones_fap(stream, phones, fps=fps, intensity=intensity)
-        if fap and is_fap_path(output) and output != fap:
+        if fap and is_fap_path(output):
             write_phones_fap(output, phones, fps=fps, intensity=intensity)
         result = None
         if output and not is_fap_path(output):

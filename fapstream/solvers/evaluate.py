@@ -25,7 +25,12 @@ import numpy as np
 from ..bank.bank import Bank
 from ..bank.encode import FapEncoder
 from ..mpeg4.motion import FapToMotion, FrameTargets
+from ..util.text import one_line
 from .base import make_solver
+
+MAX_FRAMES = 2000  # a ground-truth sequence: every frame is solved by every method (~ a minute per 100 frames)
+MAX_SEEDS = 100  # seed_check: each seed is three sequences solved twice
+MAX_SEQUENCE_BYTES = 512 * 2 ** 20  # one sequence of displacements (frames x vertices x 3 float64) in memory
 
 # (row name, solver name, options); "ga" is the default, "ga before" the default before the residual step and
 # the brow regions (4 regions, no residual)
@@ -340,6 +345,47 @@ def _eased(rig_bank: Bank, keys: np.ndarray, frames: int, hold: int) -> np.ndarr
 SEQUENCES = {"sequence": truth_sequence, "asymmetric": asymmetric_sequence, "new expressions": new_expression_sequence}
 
 
+def check_frames(frames, where: str = "frames") -> int:
+    """The length of a ground-truth sequence: a whole number, 1 to :data:`MAX_FRAMES` (ConfigError naming ``where``)."""
+    from ..errors import ConfigError
+
+    if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or not 1 <= frames <= MAX_FRAMES:
+        raise ConfigError(f"{where}: expected a whole number of frames, 1 to {MAX_FRAMES}, got {frames!r}")
+    return int(frames)
+
+
+def check_seeds(seeds, where: str = "seeds") -> list[int]:
+    """Seeds for :func:`seed_check`: 1 to :data:`MAX_SEEDS` non-negative whole numbers (ConfigError naming
+    ``where``)."""
+    from ..errors import ConfigError
+
+    seeds = list(seeds)
+    if not 1 <= len(seeds) <= MAX_SEEDS:
+        raise ConfigError(f"{where}: expected 1 to {MAX_SEEDS} seeds, got {len(seeds)}")
+    for x in seeds:
+        if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or x < 0:
+            raise ConfigError(f"{where}: expected non-negative whole numbers, got {x!r}")
+    return [int(x) for x in seeds]
+
+
+def _check_size(frames: int, bank: Bank, what: str) -> None:
+    """ConfigError when a sequence of ``frames`` on ``bank`` would not fit :data:`MAX_SEQUENCE_BYTES`."""
+    from ..errors import ConfigError
+
+    need = frames * bank.V * 3 * 8
+    if need > MAX_SEQUENCE_BYTES:
+        most = max(MAX_SEQUENCE_BYTES // (bank.V * 3 * 8), 1)
+        raise ConfigError(f"{what}: {frames} frames of {bank.V} vertices need {need / 2 ** 20:.0f} MiB per sequence: "
+                          f"expected at most {MAX_SEQUENCE_BYTES // 2 ** 20} MiB ({most} frames on this bank)")
+
+
+def _tick(progress, phase: str, done: int, total: int) -> int:
+    """Report ``done`` of ``total`` frames evaluated to ``progress`` (a Progress-style callable, or None)."""
+    if progress is not None:
+        progress(phase, done, total)
+    return done
+
+
 def rig_banks(spec: str) -> tuple:
     """A rig by its word and its two evaluation banks: (rig, rig-unit bank, key-expression bank)."""
     from ..bank.bank import build_bank
@@ -350,19 +396,23 @@ def rig_banks(spec: str) -> tuple:
 
 
 def seed_check(rig_specs: list[str], seeds: list[int], frames: int = 120,
-               json_path: str | None = None) -> tuple[dict, str]:
+               json_path: str | None = None, progress=None) -> tuple[dict, str]:
     """The default (``ga``) against the old default on each rig's key-expression bank, on each of
     :data:`SEQUENCES` drawn with each seed: error ratio and jitter per seed, their mean and worst; returns
     (data, text). The residual step's constants were chosen on seeds 0-4 at most (the README says which), so
     seeds beyond them are the held-out check."""
+    # progress: called as progress("seeds", frames evaluated, frames in all), e.g. fapstream.util.progress.Progress
+    frames, seeds = check_frames(frames), check_seeds(seeds)
     pair = [v for v in VARIANTS if v[0] in ("ga", OLD_DEFAULT)]
     data: dict = {"frames": frames, "seeds": list(seeds), "rigs": {}}
+    total, done = len(rig_specs) * len(SEQUENCES) * len(seeds) * frames, 0
     head = f"{'rig':<14} {'sequence':<16}" + "".join(f" {'seed ' + str(s):>13}" for s in seeds)
     head += f" {'mean':>6} {'worst':>6} {'max jit':>7}"
     lines = [f"seed check: error of ga (default) / error of {OLD_DEFAULT!r}, key-expression banks "
              f"({frames} frames); in brackets ga's jitter relative to the truth's", head, "-" * len(head)]
     for spec in rig_specs:
         rig, rb, kb = rig_banks(spec)
+        _check_size(frames, kb, f"rig {spec}")
         entry = {}
         for name, make in SEQUENCES.items():
             per_seed = []
@@ -371,6 +421,7 @@ def seed_check(rig_specs: list[str], seeds: list[int], frames: int = 120,
                 new, old = rows["ga"], rows[OLD_DEFAULT]
                 per_seed.append({"seed": s, "ga": new.rel, "old": old.rel, "ratio": new.rel / max(old.rel, 1e-12),
                                  "jitter": new.extra["jitter"], "old_jitter": old.extra["jitter"]})
+                done = _tick(progress, "seeds", done + frames, total)
             ratios = [x["ratio"] for x in per_seed]
             entry[name] = {"per_seed": per_seed, "mean_ratio": float(np.mean(ratios)),
                            "worst_ratio": float(np.max(ratios)), "worst_jitter": max(x["jitter"] for x in per_seed)}
@@ -414,13 +465,18 @@ def plot_history(histories: dict, path: str, title: str = "GA fitness over gener
 
 
 def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: bool = True,
-                   json_path: str | None = None, plot_path: str | None = None) -> tuple[dict, str]:
+                   json_path: str | None = None, plot_path: str | None = None, progress=None) -> tuple[dict, str]:
     """The whole evaluation on each rig's two banks (rig units, key expressions), on each of :data:`SEQUENCES`;
-    returns (data, text)."""
+    returns (data, text). ``progress``: called as ``progress("eval", frames evaluated, frames in all)``."""
+    frames = check_frames(frames)
+    check_plot_path(plot_path)
     data: dict = {"frames": frames, "seed": seed, "rigs": {}}
     text = []
+    # per rig and bank: the three sequences and the warm start
+    total, done = len(rig_specs) * 2 * (len(SEQUENCES) + 1) * frames, 0
     for spec in rig_specs:
         rig, rb, kb = rig_banks(spec)
+        _check_size(frames, rb, f"rig {spec}")
         truths = {name: make(rb, kb, frames, seed) for name, make in SEQUENCES.items()}
         truth = truths["sequence"]
         entry = {}
@@ -436,7 +492,9 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
                 part[name.replace(" ", "_")] = [r.as_dict() for r in rows]
                 label = name if name == "sequence" else f"{name} sequence"
                 text.append(format_table(rows, f"{title}: {frames}-frame {label}, jitter relative to the truth's"))
+                done = _tick(progress, "eval", done + frames, total)
             rows = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed, floors=False)
+            done = _tick(progress, "eval", done + frames, total)
             part["warm_start"] = [r.as_dict() for r in rows]
             text.append(format_table(rows, f"{title}: warm start"))
             entry[kind] = part
@@ -456,6 +514,14 @@ def run_evaluation(rig_specs: list[str], frames: int = 120, seed: int = 0, loo: 
     return data, "\n\n".join(text)
 
 
+def check_plot_path(path: str | None) -> None:
+    """ConfigError unless the fitness plot's path (when given) names a PNG file."""
+    from ..errors import ConfigError
+
+    if path is not None and not str(path).lower().endswith(".png"):
+        raise ConfigError(f"plot {path}: expected a .png path (the plot is written as PNG)")
+
+
 def _write_json(data: dict, path: str | None) -> None:
     """Write evaluation data as JSON, atomically (nothing half-written), when a path is given."""
     if not path:
@@ -468,6 +534,29 @@ def _write_json(data: dict, path: str | None) -> None:
         json.dump(data, fh, indent=1)
 
 
+def _member_shape(path: str, name: str) -> tuple:
+    """The shape of array ``name`` in an .npz, from its header alone (nothing is decompressed)."""
+    import zipfile
+
+    from ..errors import FapstreamError
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            try:
+                member = zf.open(name + ".npy")
+            except KeyError:
+                raise FapstreamError(f"{path}: expected an array {name!r} (frames x vertices x 3)") from None
+            with member as f:
+                major, _ = np.lib.format.read_magic(f)
+                read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+                shape, _, _ = read(f)
+    except FapstreamError:
+        raise
+    except Exception as e:  # not a zip, a bad header
+        raise FapstreamError(f"{path}: not a readable .npz with an array {name!r} ({one_line(e, 160)})") from None
+    return tuple(shape)
+
+
 def truth_evaluation(meshes: str, bank: Bank, seed: int = 0, json_path: str | None = None) -> tuple[dict, str]:
     """Accuracy, jitter and warm start of every solver on a ground-truth mesh sequence (.npz ``positions``)."""
     import os
@@ -476,15 +565,24 @@ def truth_evaluation(meshes: str, bank: Bank, seed: int = 0, json_path: str | No
 
     if not os.path.isfile(meshes):
         raise FapstreamError(f"{meshes}: no such file")
+    shape = _member_shape(meshes, "positions")
+    if len(shape) != 3 or tuple(shape[1:]) != (bank.V, 3):
+        raise FapstreamError(f"{meshes}: member 'positions' is {shape}; bank {bank.name!r} needs "
+                             f"(frames, {bank.V}, 3)")
+    if shape[0] == 0:
+        raise FapstreamError(f"{meshes}: member 'positions' has 0 frames: expected at least 1")
+    if shape[0] > MAX_FRAMES:
+        raise FapstreamError(f"{meshes}: member 'positions' has {shape[0]} frames: expected at most {MAX_FRAMES}")
+    _check_size(shape[0], bank, meshes)  # before reading it: a small compressed file can expand to gigabytes
     try:
         with np.load(meshes, allow_pickle=False) as z:
             pos = np.asarray(z["positions"], np.float64)
-    except KeyError:
-        raise FapstreamError(f"{meshes}: expected an array 'positions' (frames x vertices x 3)") from None
     except Exception as e:
-        raise FapstreamError(f"{meshes}: not a readable .npz ({e})") from None
-    if pos.ndim != 3 or pos.shape[1:] != (bank.V, 3):
-        raise FapstreamError(f"{meshes}: positions are {pos.shape}; bank {bank.name!r} needs (frames, {bank.V}, 3)")
+        raise FapstreamError(f"{meshes}: member 'positions' is not readable ({one_line(e, 160)})") from None
+    bad = ~np.isfinite(pos).all(axis=(1, 2))
+    if bad.any():
+        raise FapstreamError(f"{meshes}: member 'positions' holds NaN or infinite values (frame "
+                             f"{int(np.argmax(bad))}): expected finite coordinates")
     truth = pos - bank.neutral[None]
     rows = sequence_eval(bank, truth, seed=seed, floors=True)
     warm = sequence_eval(bank, truth, WARM_VARIANTS, seed=seed, floors=False)

@@ -248,9 +248,10 @@ def segment_kind(phone: Phone) -> str:
     if phonemes.is_transparent(sym, alph):
         return "transparent"
     key = phonemes.normalise(sym, alph)
-    if key in ("w", "w#", "W"):
+    # ARPAbet's W and Y are the glides; espeak-ng's W and Y are front rounded vowels
+    if key in ("w", "w#") or (alph == "arpabet" and key == "W"):
         return "rounded_consonant"
-    if key in ("j", ";", "Y"):
+    if key in ("j", ";") or (alph == "arpabet" and key == "Y"):
         return "glide"
     if vis in _VOWELS:
         return "rounded_vowel" if vis in (13, 14) else "vowel"

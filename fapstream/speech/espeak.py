@@ -36,6 +36,8 @@ import numpy as np
 from ..errors import ConfigError, FapstreamError
 from ..util.atomic import atomic_path
 from ..util.optional import install_hint, require
+from ..util.text import one_line
+from . import phonemes
 from .timing import Phone
 
 MAX_TEXT = 10_000  # characters; about ten minutes of speech at the default rate
@@ -140,7 +142,18 @@ def voices():
 
 if req.get("list"):
     reply({"voices": voices()})
-if lib.espeak_SetVoiceByName(req["voice"].encode("utf-8")) != 0:
+def set_voice(name):
+    # a voice file's name (en-us, fr) first; else a language code the list names (en-gb, zh, no) by the first
+    # voice that speaks it, keeping a '+variant'
+    if lib.espeak_SetVoiceByName(name.encode("utf-8")) == 0:
+        return True
+    lang, plus, variant = name.partition("+")
+    for v in voices():
+        if lang.lower() in (x.lower() for x in v["languages"]) and v["identifier"]:
+            return lib.espeak_SetVoiceByName((v["identifier"] + plus + variant).encode("utf-8")) == 0
+    return False
+
+if not set_voice(req["voice"]):
     reply({"error": "voice", "voices": voices()})
 lib.espeak_SetParameter(RATE, int(req["rate"]), 0)
 
@@ -195,9 +208,11 @@ def _run_child(request: dict, timeout: float) -> tuple[dict, bytes]:
         raise FapstreamError(f"cannot start the espeak-ng process ({e.strerror})") from None
     head, sep, payload = proc.stdout.partition(b"\n")
     if proc.returncode != 0 or not sep:
-        why = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit status {proc.returncode}"
+        if proc.returncode < 0:  # a crash inside the library (it has some on unusual text or voices)
+            raise FapstreamError(f"espeak-ng crashed (signal {-proc.returncode}) on this request "
+                                 f"(voice {request.get('voice', '-')!r}); expected other text or another voice")
         last = proc.stderr.decode("utf-8", "replace").strip().splitlines()[-1:] or ["no message"]
-        raise FapstreamError(f"espeak-ng failed ({why}: {last[0][:200]})")
+        raise FapstreamError(f"espeak-ng failed (exit status {proc.returncode}: {one_line(last[0])[:200]})")
     header = json.loads(head)
     if header.get("error") == "init":
         raise FapstreamError(f"espeak-ng could not initialise with the data in {data}; reinstall it: {_INSTALL}")
@@ -223,6 +238,37 @@ def _voice_names(table) -> list[str]:
 def voices() -> tuple[str, ...]:
     """The language codes espeak-ng's voices can be chosen by (``en-us``, ``fr``, ...); a variant may follow '+'."""
     return tuple(_voice_names(_voice_table()))
+
+
+def _dictionary_of(identifier: str, data: str) -> str | None:
+    """The pronunciation dictionary file a voice needs (``fo_dict``), from its voice file: its ``dictionary``
+    line, else its first language up to the hyphen (as espeak-ng picks it); None when the file is unreadable."""
+    try:
+        with open(os.path.join(data, "lang", *identifier.split("/")), encoding="utf-8", errors="replace") as f:
+            lines = [line.split() for line in f.read().splitlines()]
+    except (OSError, ValueError):
+        return None
+    for key in ("dictionary", "language"):
+        for words in lines:
+            if len(words) >= 2 and words[0] == key:
+                return words[1].split("-")[0] + "_dict"
+    return None
+
+
+def check_voice(voice: str) -> None:
+    """ConfigError, before any synthesis, for a voice espeak-ng lists but cannot speak with: one whose
+    pronunciation dictionary its data does not ship (it would say nothing, whatever the text)."""
+    lang = voice.partition("+")[0].lower()
+    _, data = _paths()
+    for v in _voice_table():
+        ident = v["identifier"]
+        if lang != ident.rpartition("/")[2].lower() and lang not in (x.lower() for x in v["languages"]):
+            continue
+        dictionary = _dictionary_of(ident, data)
+        if dictionary and not os.path.isfile(os.path.join(data, dictionary)):
+            raise ConfigError(f"voice {voice!r}: espeak-ng's data has no pronunciation dictionary for it "
+                              f"({dictionary}), so it cannot speak; expected another voice")
+        return
 
 
 def _bad_voice(voice: str, table) -> ConfigError:
@@ -257,6 +303,7 @@ def synthesize(text: str, voice: str = "en-us", rate_wpm: int = 175, *, closures
             or not RATE_WPM[0] <= rate_wpm <= RATE_WPM[1]:
         raise ConfigError(f"speaking rate {rate_wpm!r}: expected whole words per minute, "
                           f"{RATE_WPM[0]} to {RATE_WPM[1]}")
+    check_voice(voice)
     # espeak-ng renders about 50 s of speech per second of CPU; allow a slow machine ten times that
     timeout = 30 + len(text) / 20
     header, payload = _run_child({"text": text, "voice": voice, "rate": int(rate_wpm)}, timeout)
@@ -294,7 +341,9 @@ def _timings(events, text: str, rate: int, samples: np.ndarray, closures: bool
             word_events.append(e)
         else:
             symbol = e[5].lstrip(_STRESS) or e[5]
-            seq.append((SILENCE if symbol.startswith("_") else symbol, t, len(word_events) - 1))
+            if phonemes.is_control(symbol):
+                continue  # a language switch "(en)", a tone or a virtual phoneme: not a phone
+            seq.append((SILENCE if phonemes.is_silence(symbol) else symbol, t, len(word_events) - 1))
     for i in range(1, len(seq)):  # events are in audio order; guard against a rounding step backwards
         if seq[i][1] < seq[i - 1][1]:
             seq[i] = (seq[i][0], seq[i - 1][1], seq[i][2])

@@ -50,10 +50,25 @@ e.g. "hello world" -> ``h @ l 'oU w '3: l d _:``. Events prefix stressed vowels 
 :func:`viseme` strips such marks, a trailing length mark ``:`` where the long form is not a phoneme
 of its own, and ARPAbet stress digits (``AH0`` -> ``AH``). Control entries of the tables (stress
 phonemes, ``:`` lengthen, ``-`` syllable, ``#@``-style virtual phonemes) are not phones and raise.
+
+**Every other voice** (espeak-ng ships 130-odd phoneme tables: ``fr``, ``cmn``, ``vi``, ...). A symbol the
+English table above does not list is mapped by its articulation class (:func:`articulation_class`), read
+from the mnemonic as espeak-ng spells it (Kirshenbaum-style ASCII IPA: the first sound of the symbol says
+where it is articulated; ``#;.^~:`` and digits after it mark length, palatalisation, retroflexion,
+nasalisation, tone, which do not change the viseme): bilabial -> 1, labiodental -> 2, dental -> 3,
+alveolar stop/flap -> 4, velar/palatal/uvular -> 5, postalveolar (``tS S Z``, retroflex affricates) -> 6,
+alveolar sibilants and affricates (``s z ts dz``) -> 7, nasals and laterals -> 8, rhotics -> 9, ``h``
+and the glottal stop -> 0 (transparent), pauses (``_...``, ``||``, ``!``) -> 0 (silence); vowels by
+height and rounding as above, with the front rounded vowels (``y`` -> 14; ``Y W 2 9 8`` -> 13) on the
+rounded rows, since the lips show rounding and not backness. Language switches (``(en)``), tones and
+virtual phonemes (``:0``, ``~``) are control entries, not phones (:func:`is_control`); espeak-ng emits
+them as phoneme events and :mod:`.espeak` drops them. ``tests/test_speech_phonemes.py`` reads every
+table of the installed ``phontab`` and checks that each phoneme maps.
 """
 
 from __future__ import annotations
 
+import functools
 from types import MappingProxyType
 from typing import Mapping
 
@@ -131,6 +146,51 @@ GLIDES: Mapping[str, Mapping[str, int]] = MappingProxyType({
 
 _STRESS = "',%=!"  # espeak's stress marks, which its phoneme events put before a stressed vowel
 
+# -- by articulation class: symbols of the other voices' tables (see the module docstring) ----------------------
+# multi-character onsets first: affricates show their fricative release; 'sx' (Swedish sj) is rounded like S
+_ONSETS = (("t_s\\", 6), ("d_z\\", 6), ("ts.", 6), ("dz.", 6), ("tS", 6), ("dZ", 6), ("TS", 6), ("sx", 6),
+           ("p\\", 1), ("ng", 5), ("t_s", 7), ("ts", 7), ("dz", 7), ("tz", 7))
+_FIRST: Mapping[str, int] = _invert({
+    1: "p b m B P", 2: "f v F M", 3: "T D", 4: "t d *", 5: "k g c J q x X G Q N C", 6: "S Z", 7: "s z",
+    8: "n l L K", 9: "r R", 10: "a A &", 11: "e E @ 3 V 4 5", 12: "i I j", 13: "o O 0 Y W 2 8 9",
+    14: "u U y w",
+})
+_VOWEL_START = frozenset("aA&eE@3V45iIoO0YW289uUy")
+_CONSONANT_START = frozenset("pbmBPfvFMTDtd*kgcJqxXGQNCSZsznlLKrRjw")
+# tone letters, stress and tone numbers: never a phone on their own
+_PROSODY = frozenset("',%=!+0123456789\u02e5\u02e6\u02e7\u02e8\u02e9")
+_DIGIT_VOWELS = frozenset("0 2 3 4 5 8 9".split())  # the vowels spelt with one digit (0 lot, 3 nurse, 2 9 8 rounded)
+_VIRTUAL_START = frozenset(":~#->=<\\")
+
+
+@functools.lru_cache(maxsize=4096)
+def articulation_class(core: str) -> tuple[int, str] | None:
+    """(viseme, kind) of an espeak-ng symbol (stress marks already off) by its articulation class, kind one
+    of ``pause``, ``transparent``, ``phone``; None for a control entry (switch, tone, virtual phoneme)."""
+    if core == "_j":
+        return 12, "phone"  # a liquid of one table, not a pause: a short j
+    if core.startswith("_") or core in ("||", "!"):
+        return 0, "pause"
+    if core in ("#", "<h>") or core.startswith("#X"):
+        return 0, "transparent"  # glottal fricatives and the language-specific aspirations (#X1, #X2)
+    if not core or core.startswith("(") or (all(c in _PROSODY for c in core) and core not in _DIGIT_VOWELS):
+        return None
+    if core[0] in _VIRTUAL_START:
+        return None
+    rest = core
+    if rest[0] == "?" and len(rest) > 1 and rest[1] in _VOWEL_START:
+        rest = rest[1:]  # glottalised vowel (Danish stød): the vowel shows
+    elif rest[0] == "h" and len(rest) > 1 and rest[1] in _CONSONANT_START:
+        rest = rest[1:]  # pre-aspirated consonant: the consonant shows
+    if rest[0] in "?hH":
+        return 0, "transparent"  # glottal and pharyngeal: no oral gesture of their own
+    for onset, vis in _ONSETS:
+        if rest.startswith(onset):
+            return vis, "phone"
+    vis = _FIRST.get(rest[0])
+    return None if vis is None else (vis, "phone")
+
+
 
 def normalise(symbol: str, alphabet: str = "espeak") -> str:
     """The table key of a phone symbol: stress (and ARPAbet stress digits) and spare length marks removed."""
@@ -150,22 +210,45 @@ def normalise(symbol: str, alphabet: str = "espeak") -> str:
 
 def viseme(symbol: str, alphabet: str = "espeak") -> int:
     """The MPEG-4 viseme_select (0..14) of one phone symbol; ValueError naming an unknown symbol."""
+    return _lookup(symbol, alphabet)[0]
+
+
+def _lookup(symbol: str, alphabet: str) -> tuple[int, str]:
+    """(viseme, kind) from the table, else (espeak-ng) by articulation class; ValueError for the rest."""
     key = normalise(symbol, alphabet)
-    try:
-        return MAPPINGS[alphabet][key]
-    except KeyError:
+    table = MAPPINGS[alphabet]
+    if key in table:
+        kind = "pause" if key in SILENCE[alphabet] else "transparent" if key in TRANSPARENT[alphabet] else "phone"
+        return table[key], kind
+    found = articulation_class(key) if alphabet == "espeak" else None
+    if found is None:
         raise ValueError(f"unknown {alphabet} phoneme {symbol!r}: not in the viseme mapping "
-                         f"(fapstream.speech.phonemes.{alphabet.upper()})") from None
+                         f"(fapstream.speech.phonemes.{alphabet.upper()}) and not a phone by its articulation class")
+    return found
+
+
+def is_control(symbol: str, alphabet: str = "espeak") -> bool:
+    """True for an espeak-ng event that is not a phone: a language switch ``(en)``, a tone, a virtual phoneme."""
+    if alphabet != "espeak":
+        return False
+    key = normalise(symbol, alphabet)
+    return key not in ESPEAK and articulation_class(key) is None
 
 
 def is_silence(symbol: str, alphabet: str = "espeak") -> bool:
     """True when the symbol is a pause or silence (the face goes to rest)."""
-    return normalise(symbol, alphabet) in SILENCE[alphabet]
+    try:
+        return _lookup(symbol, alphabet)[1] == "pause"
+    except ValueError:
+        return False
 
 
 def is_transparent(symbol: str, alphabet: str = "espeak") -> bool:
     """True for phones without an oral gesture (h, glottal stop): they take their neighbours' shape."""
-    return normalise(symbol, alphabet) in TRANSPARENT[alphabet]
+    try:
+        return _lookup(symbol, alphabet)[1] == "transparent"
+    except ValueError:
+        return False
 
 
 def is_reduced(symbol: str, alphabet: str = "espeak") -> bool:

@@ -29,6 +29,7 @@ PocketSphinx quirks worth knowing (each one cost a failed or drifting evaluation
 from __future__ import annotations
 
 import io
+import logging
 import math
 import os
 import re
@@ -43,8 +44,11 @@ from ..errors import FapstreamError
 from ..util.optional import install_hint, require
 from .timing import Phone
 
+log = logging.getLogger(__name__)
+
 RATE = 16_000  # Hz, the en-us acoustic model's
 MAX_SECONDS = 600.0  # ten minutes: an utterance, not an audiobook; alignment memory grows with length
+MIN_SECONDS = 0.1  # shorter than a syllable: nothing to recognise (and PocketSphinx gets too few frames)
 MIN_LEVEL_DBFS = -55.0  # loudest 20 ms frames below this: near-silent (quiet speech is -35..-20 dBFS)
 SILENCE = "SIL"
 _INSTALL = install_hint("speech")
@@ -207,6 +211,9 @@ def _finish(x: np.ndarray, rate: int, target: int | None, where: str, check_leve
     if len(x) == 0:
         raise FapstreamError(f"{where}: the audio is empty (no samples)")
     seconds = len(x) / rate
+    if seconds < MIN_SECONDS:
+        raise FapstreamError(f"{where}: the audio is {seconds * 1000:.0f} ms long: expected at least "
+                             f"{MIN_SECONDS * 1000:.0f} ms of speech")
     if seconds > MAX_SECONDS:
         raise FapstreamError(f"{where}: the audio is {seconds / 60:.1f} min long: expected at most "
                              f"{MAX_SECONDS / 60:.0f} min (split it)")
@@ -390,6 +397,20 @@ def _words(decoder, transcript: str) -> list[str]:
     return words
 
 
+class AlignmentFailed(FapstreamError):
+    """PocketSphinx found no alignment of the transcript to the audio (the words are known, the audio is speech)."""
+
+
+def align_or_recognise(audio, transcript: str, *, rate: int | None = None) -> tuple[Phone, ...]:
+    """:func:`align`, and when PocketSphinx cannot align the transcript (it fails on some clean synthetic speech)
+    :func:`recognise_phones` with a warning saying so; other errors (unknown words, no speech) are raised."""
+    try:
+        return align(audio, transcript, rate=rate)
+    except AlignmentFailed as e:
+        log.warning("%s; falling back to free phone recognition, which is less accurate", e)
+        return recognise_phones(audio, rate=rate)
+
+
 def align(audio, transcript: str, *, rate: int | None = None) -> tuple[Phone, ...]:
     """Phone timings (ARPAbet, SIL for silence) of ``audio`` forced-aligned to ``transcript`` with PocketSphinx."""
     # audio: a WAV path, a Speech, a (samples, rate) pair, or a bare array at ``rate`` Hz (16 kHz if not given)
@@ -413,7 +434,7 @@ def align(audio, transcript: str, *, rate: int | None = None) -> tuple[Phone, ..
             d.end_utt()
             alignment = d.get_alignment()
         except RuntimeError:
-            raise FapstreamError(f"{where}: PocketSphinx could not align the transcript to the audio (expected "
+            raise AlignmentFailed(f"{where}: PocketSphinx could not align the transcript to the audio (expected "
                                  f"speech of these {len(words)} words: {' '.join(words[:8])}"
                                  f"{' ...' if len(words) > 8 else ''})") from None
         at = _frame_time(d)
@@ -436,7 +457,7 @@ def recognise_phones(audio, *, rate: int | None = None) -> tuple[Phone, ...]:
             d.process_raw(pcm, full_utt=True)
             d.end_utt()
             at = _frame_time(d)
-            segments = [(s.word, at(s.start_frame), at(s.end_frame + 1)) for s in d.seg()]  # end_frame inclusive
+            segments = [(s.word, at(s.start_frame), at(s.end_frame + 1)) for s in d.seg() or ()]  # end_frame inclusive
         except RuntimeError as e:
             raise FapstreamError(f"{where}: PocketSphinx phone recognition failed ({e})") from None
     phones = _phones(segments, duration)

@@ -4,10 +4,16 @@ A YAML file can hold a value whose full ``repr()`` is gigabytes (aliases repeati
 string), and an exception's text can span lines, yet a message must stay one short line. :func:`one_line`
 escapes line breaks and control characters and cuts text to a limit; :func:`short_repr` is ``repr()``
 cut the same way, walking containers lazily, so the cost is bounded by the limit, not by the value.
+
+Text read from a file (a bank's name, a stream's name, a label) is shown through these, never raw: the
+control characters they escape (C0, DEL, C1, line separators, bidirectional overrides) are what a
+terminal acts on (escape sequences set the title, clear the screen) or what reorders a line as shown.
+:func:`has_control` tells whether a text holds any, for boundaries that refuse them.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any, Iterator
 
 SHOWN_CHARS = 80  # how much of a value a message shows
@@ -38,8 +44,36 @@ def shorten(text: Any, limit: int = SHOWN_CHARS) -> str:
     return one_line(text, limit)
 
 
-# characters that end or break a line on a terminal; a message shows them escaped, so it stays one line
-_LINE_BREAKERS = {c: repr(chr(c))[1:-1] for c in (*range(0, 32), 127, 0x85, 0x2028, 0x2029)}
+# characters a terminal acts on or that break or reorder a line: C0, DEL, C1 (0x9b is a one-byte CSI), the line
+# and paragraph separators and the bidirectional embeddings, overrides and isolates; shown escaped
+_CONTROL = (*range(0, 32), *range(127, 160), 0x2028, 0x2029, *range(0x202A, 0x202F), *range(0x2066, 0x206A))
+_LINE_BREAKERS = {c: f"\\x{c:02x}" if c < 256 else f"\\u{c:04x}" for c in _CONTROL}
+_LINE_BREAKERS.update({ord(k): v for k, v in (("\n", "\\n"), ("\r", "\\r"), ("\t", "\\t"))})
+_CONTROL_SET = frozenset(map(chr, _CONTROL))
+
+
+def has_control(text: str) -> bool:
+    """Whether ``text`` holds a character :func:`one_line` escapes (a control or bidirectional character)."""
+    return not _CONTROL_SET.isdisjoint(text)
+
+
+class OneLineFormatter(logging.Formatter):
+    """A log formatter whose every record is one line with control characters escaped (:func:`one_line`): a log
+    message may carry text from a file."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        """The formatted record, escaped (a traceback, when there is one, keeps its lines)."""
+        exc, stack = record.exc_info, record.stack_info
+        record.exc_info = record.stack_info = None
+        try:
+            text = one_line(super().format(record))
+        finally:
+            record.exc_info, record.stack_info = exc, stack
+        if exc or stack:
+            record.exc_text = None
+            full = super().format(record)
+            text += full[full.index("\n"):] if "\n" in full else ""
+        return text
 
 
 def one_line(text: Any, limit: int | None = None) -> str:
