@@ -302,9 +302,9 @@ BINARY = st.one_of(
               st.sampled_from([LIVE_AUDIO - 1, LIVE_AUDIO, LIVE_AUDIO + 1, LIVE_WIRE - 1, LIVE_WIRE])))
 OVERSIZED = st.builds(lambda n, fill: (fill * n)[:n] if len(fill) == 1 else fill * (n // len(fill.encode())),
                       st.sampled_from([LIVE_TEXT - 1, LIVE_TEXT, LIVE_TEXT + 1, LIVE_WIRE - 1, LIVE_WIRE]),
-                      st.sampled_from(["0", "0 ", " ", "# ", "é", "中", "\u3000", "\x00"]))
-MESSAGES = st.lists(st.one_of(TEXT_MESSAGES, FRAME_MESSAGES, SHAPED_FRAMES, CONTROL, BINARY, OVERSIZED), min_size=1,
-                    max_size=6)
+                      st.sampled_from(["0", "0 ", " ", "# ", "é", "中", "\u3000", "\u2003 ", "\x00"]))
+MESSAGES = st.lists(st.one_of(TEXT_MESSAGES, FRAME_MESSAGES, SHAPED_FRAMES, CONTROL, BINARY, OVERSIZED, OVERSIZED),
+                    min_size=1, max_size=6)  # messages near the limits twice as often: each is one of many sizes
 
 
 class _Records(logging.Handler):

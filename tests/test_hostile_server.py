@@ -262,3 +262,33 @@ def test_why_an_input_stopped_is_always_said():
     assert _reason(OSError(5, "Input/output error")) == "OSError: [Errno 5] Input/output error"
     bad = UnicodeDecodeError("utf-8", b"\xff", 0, 1, "invalid start byte")
     assert _reason(bad).startswith("expected text, got bytes that are not valid text")
+
+
+@pytest.mark.slow
+def test_control_messages_python_cannot_read_and_wide_text_get_one_line_replies(caplog):
+    """Found by the fuzz (tests/fuzz_inputs.py): JSON nested deeper than Python recurses or with an integer of
+    over 4300 digits crashed the ingest handler (a traceback, the sender cut off); a bad line quoting a long
+    token got a reply of 5,000 characters; the text bound counted characters, not the bytes it promises."""
+    header, messages = _frames()
+
+    async def go(base):
+        async with aiohttp.ClientSession() as s:
+            viewer = await s.ws_connect(base + "ws")
+            await viewer.receive(timeout=10)
+            ws = await s.ws_connect(base + "ingest", compress=0)
+            for bad in ('{"a": ' + "[" * 3000 + "]" * 3000 + "}", '{"type": "audio", "frame": ' + "9" * 4400 + "}",
+                        "9" * 4900, "\u3000" * 1700):  # the last: 1,700 characters, 5,100 bytes
+                await ws.send_str(bad)
+                reply = json.loads((await ws.receive(timeout=10)).data)
+                assert reply["type"] == "error" and "\n" not in reply["message"], reply
+                assert len(reply["message"]) <= 1000, len(reply["message"])
+            assert "at most 5000 bytes, got 5100" in reply["message"], reply
+            await ws.send_str(header + "\n" + messages[0])
+            while json.loads((await viewer.receive(timeout=10)).data).get("source_frame") != 0:
+                pass
+            await ws.close()
+            await viewer.close()
+
+    with caplog.at_level("WARNING"), running_server(config=ServeConfig(port=0, max_message=5000)) as srv:
+        asyncio.run(go(srv.url))
+    assert not [r for r in caplog.records if r.exc_info or r.levelno >= 40], caplog.text

@@ -176,6 +176,11 @@ LIMITS = {"max_viewers": (1, 1024), "max_senders": (1, 64), "max_message": (1024
           "max_audio": (1024, 256 << 20)}
 
 
+def utf8_size(text: str) -> int:
+    """Bytes of ``text`` in UTF-8, as it came over the wire (a character may take up to four)."""
+    return len(text) if text.isascii() else len(text.encode())
+
+
 async def send_text(ws, data: bytes) -> None:
     """Send UTF-8 ``data`` as a text message (encoded once for every viewer, where aiohttp can take bytes)."""
     send_frame = getattr(ws, "send_frame", None)
@@ -515,8 +520,9 @@ class LiveServer:
 
         try:
             async for msg in ws:
-                if msg.type == web.WSMsgType.TEXT and len(msg.data) > cfg.max_message:
-                    await refuse(f"expected a text message of at most {cfg.max_message} bytes, got {len(msg.data)}")
+                if msg.type == web.WSMsgType.TEXT and utf8_size(msg.data) > cfg.max_message:
+                    await refuse(f"expected a text message of at most {cfg.max_message} bytes, got "
+                                 f"{utf8_size(msg.data)}")
                 elif msg.type == web.WSMsgType.TEXT and msg.data.lstrip().startswith("{"):
                     audio_at = await self._control(msg.data, refuse)
                 elif msg.type == web.WSMsgType.TEXT:
