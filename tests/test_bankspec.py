@@ -69,7 +69,7 @@ def test_the_constructor_fills_default_recipes_and_checks_fields():
         BankSpec("yaml", path="x.yaml")
     with pytest.raises(ConfigError, match=r"bank file 'x\.bin': expected a path ending in \.npz"):
         BankSpec("file", path="x.bin")
-    with pytest.raises(ConfigError, match="bank rig 'ict:': expected default, ict:PATH or dir:PATH"):
+    with pytest.raises(ConfigError, match="bank rig 'ict:': expected default, ict, ict:PATH or dir:PATH"):
         BankSpec("rig", rig="ict:")
 
 
@@ -171,5 +171,5 @@ def test_load_rig_uses_rig_sources(monkeypatch):
     assert seen == ["/some/where"]
     assert load_rig(f"dir:{TINY}").name == "tinyrig"
     for bad in ("ict:", "dir:", "nosuch", "default:x", ""):
-        with pytest.raises(ConfigError, match=rf"^rig {bad!r}: expected default, ict:PATH or dir:PATH$"):
+        with pytest.raises(ConfigError, match=rf"^rig {bad!r}: expected default, ict, ict:PATH or dir:PATH$"):
             load_rig(bad)

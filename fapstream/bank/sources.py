@@ -1,11 +1,12 @@
 """Where rigs and banks come from, by name: the words ``--rig`` and ``--bank`` take.
 
-Rigs: ``default`` (the built-in head), ``ict:PATH`` (ICT-FaceKit files), ``dir:PATH`` (a folder of
-meshes with one topology and an FP map).
+Rigs: ``default`` (the built-in head), ``ict`` (ICT-FaceKit, the copy shipped in the package), ``ict:PATH``
+(other ICT-FaceKit files), ``dir:PATH`` (a folder of meshes with one topology and an FP map).
 
 Banks: a bank file ``PATH.npz``, or a rig word optionally followed by ``@RECIPES``: ``default``
 (the built-in head with the default key-expression recipes), ``default@rig`` (one entry per action
-unit), ``ict:PATH`` / ``ict:PATH@rig``, ``dir:PATH`` (its meshes as entries) or ``dir:PATH@FILE.yaml``.
+unit), ``ict`` / ``ict@rig`` / ``ict:PATH`` / ``ict:PATH@rig``, ``dir:PATH`` (its meshes as entries) or
+``dir:PATH@FILE.yaml``.
 :class:`BankSpec` parses such a value once; built banks are cached on disk, keyed by their inputs.
 """
 
@@ -24,8 +25,8 @@ from .recipes import BUILTIN, RIG, load_recipes
 
 BANK_CACHE_KIND = "bank"  # cache files are bank-KEY.npz (see fapstream.util.cache.cached)
 BANK_FILE_SUFFIX = ".npz"
-_RIG_EXPECTED = "expected default, ict:PATH or dir:PATH"
-_BANK_EXPECTED = ("expected a .npz bank file, default, default@rig, ict:PATH[@rig] "
+_RIG_EXPECTED = "expected default, ict, ict:PATH or dir:PATH"
+_BANK_EXPECTED = ("expected a .npz bank file, default, default@rig, ict[@rig], ict:PATH[@rig] "
                   "or dir:PATH[@RECIPES.yaml]")
 
 
@@ -37,10 +38,10 @@ def _default_rig(path: str = "") -> Rig:
 
 
 def _ict_rig(path: str) -> Rig:
-    """ICT-FaceKit files at ``path``."""
-    from ..importers.ict import load_ict_rig
+    """ICT-FaceKit files at ``path``; the copy shipped in the package for the word ``ict`` (no path)."""
+    from ..importers.ict import load_ict_rig, shipped_archive
 
-    return load_ict_rig(path)
+    return load_ict_rig(path or shipped_archive())
 
 
 def _dir_rig(path: str) -> Rig:
@@ -50,14 +51,16 @@ def _dir_rig(path: str) -> Rig:
     return load_mesh_dir(path)
 
 
-# the kind of a rig word (the text before ':', or "default") -> its loader, given the text after ':'
+# the kind of a rig word (the text before ':', or a word alone) -> its loader, given the text after ':'
 RIG_SOURCES: dict[str, Callable[[str], Rig]] = {"default": _default_rig, "ict": _ict_rig, "dir": _dir_rig}
+WORDS = ("default", "ict")  # rig words that stand alone: the faces shipped in the package
 
 
 def _split_rig(word: str) -> tuple[str, str] | None:
-    """``(kind, path)`` of a rig word (``("default", "")``, ``("ict", PATH)``, ...), or None if it is not one."""
-    if word == "default":
-        return "default", ""
+    """``(kind, path)`` of a rig word (``("default", "")``, ``("ict", "")``, ``("ict", PATH)``, ...), or None if it
+    is not one."""
+    if word in WORDS:
+        return word, ""
     kind, sep, path = word.partition(":")
     if sep and path and kind in RIG_SOURCES and kind != "default":
         return kind, path
@@ -65,7 +68,7 @@ def _split_rig(word: str) -> tuple[str, str] | None:
 
 
 def load_rig(spec: str) -> Rig:
-    """A rig by its word: ``default``, ``ict:PATH`` or ``dir:PATH``."""
+    """A rig by its word: ``default``, ``ict``, ``ict:PATH`` or ``dir:PATH``."""
     split = _split_rig(spec) if isinstance(spec, str) else None
     if split is None:
         raise ConfigError(f"rig {spec!r}: {_RIG_EXPECTED}")
@@ -142,7 +145,7 @@ class BankSpec:
         if self.kind == "file":
             return BankSpec("file", path=_resolve(self.path, base))
         kind, path = _split_rig(self.rig)
-        rig = self.rig if kind == "default" else f"{kind}:{_resolve(path, base)}"
+        rig = self.rig if not path else f"{kind}:{_resolve(path, base)}"
         recipes = _resolve(self.recipes, base) if _is_recipes_file(self.recipes) else self.recipes
         return BankSpec("rig", rig=rig, recipes=recipes)
 

@@ -21,8 +21,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bank_command", metavar="ACTION", required=True, parser_class=Parser)
     b = bsub.add_parser("build", help="build a bank from a rig and recipes")
-    b.add_argument("--rig", default="default", help="default, ict:PATH (ICT-FaceKit folder or archive) or dir:PATH "
-                   "(a folder of meshes with one topology and fp.yaml)")
+    b.add_argument("--rig", default="default",
+                   help="default, ict (ICT-FaceKit, shipped), ict:PATH (another ICT-FaceKit copy) or dir:PATH "
+                        "(a folder of meshes with one topology and fp.yaml)")
     b.add_argument("--recipes", default=None, help="recipe YAML, 'default', or 'rig' for one entry per shape "
                    "target (default: 'default' for default/ict rigs, 'rig' for dir: rigs)")
     b.add_argument("-o", "--output", required=True, help="bank file to write (.npz)")

@@ -83,7 +83,7 @@ def flag(parse, value, name: str):
 
 
 def load_bank(spec: str):
-    """The bank a spec names (default, a .npz, ict:PATH, dir:PATH)."""
+    """The bank a spec names (default, a .npz, ict, ict:PATH, dir:PATH)."""
     from ..bank.sources import load_bank
 
     return load_bank(spec)

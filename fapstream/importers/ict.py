@@ -74,6 +74,7 @@ from .ict_sources import (
     load_cached,
     parse_sources,
     save_cached,
+    shipped_archive,
 )
 
 __all__ = ["ARCHIVE_NAME", "CACHE_KIND", "EARS", "EXCLUDED_GEOMETRIES", "FACE_AREA", "GEOMETRIES", "IRIS",
@@ -82,7 +83,7 @@ __all__ = ["ARCHIVE_NAME", "CACHE_KIND", "EARS", "EXCLUDED_GEOMETRIES", "FACE_AR
            "Sources", "cache_key", "cache_kind", "ear_canal", "estimate_pivot", "eye_centre", "find_sources",
            "fit_sphere", "geometry_of", "ict_fp_map", "ict_parts", "ict_shape_table", "iris_disk", "lip_triangles",
            "load_cached", "load_ict_meshes", "load_ict_rig", "lower_lash_triangles", "parse_sources",
-           "pupil_vertex", "save_cached", "tongue_vertices", "vertex_range"]
+           "pupil_vertex", "save_cached", "shipped_archive", "tongue_vertices", "vertex_range"]
 
 log = logging.getLogger(__name__)
 

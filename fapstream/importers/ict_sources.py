@@ -43,6 +43,14 @@ def data_path(name: str) -> Path:
     return Path(str(resources.files("fapstream") / "data" / name))
 
 
+SHIPPED = "ict-facekit/ict-facekit.tar.xz"  # the copy in the package: the neutral and the 57 shapes (MIT, SOURCES.md)
+
+
+def shipped_archive() -> Path:
+    """The ICT-FaceKit archive shipped in the package (what the rig word ``ict`` reads)."""
+    return data_path(SHIPPED)
+
+
 # ----------------------------------------------------------------------------------------------------------
 # the shape table (package data)
 

@@ -292,7 +292,8 @@ class PlayOptions:
 
     bank: str = option("default", _bank, group=FACE, pixels=True, path="bank", metavar="BANK", text=str,
                        help="a bank file (.npz) or a rig word: default (built-in head, default recipes), default@rig "
-                            "(one entry per action unit), ict:PATH[@rig], dir:PATH[@RECIPES.yaml] [default]",
+                            "(one entry per action unit), ict[@rig] (ICT-FaceKit, shipped), ict:PATH[@rig], "
+                            "dir:PATH[@RECIPES.yaml] [default]",
                        doc="bank file or rig word")
     solver: str = option(DEFAULT_SOLVER, _solver, group=FACE, pixels=True, text=str,
                          help="ga (recommended GA), ga-paper (the paper's GA exactly), nnls (bounded least squares), "
