@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import re
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -28,13 +27,13 @@ import numpy as np
 
 from ..errors import ConfigError, FapstreamError, RenderError
 from ..util.atomic import atomic_path, check_writable_folder, remove_leftovers, temp_path_for
+from ..util.paths import FIELD, Numbered
 from . import ffmpeg
 from .ffmpeg import VIDEO_EXTENSIONS, fps_fraction
 from .settings import check_size
 
 log = logging.getLogger("fapstream.render")
 
-_PATTERN = re.compile(r"%0?(\d*)d")
 
 
 # ------------------------------------------------------------------------------------------- writers
@@ -305,10 +304,10 @@ class PngSequenceWriter(FrameWriter):
             for n in written:
                 os.replace(os.path.join(self._tmpdir, n), os.path.join(self._folder, n))
             # the sequence is the whole set: frames an earlier, longer render left are not part of it
-            for n in os.listdir(self._folder):
-                if n not in written and _pattern_regex(self._pattern).fullmatch(n):
+            for leftover in Numbered(self.path).existing():
+                if os.path.basename(leftover) not in written:
                     with contextlib.suppress(OSError):
-                        os.remove(os.path.join(self._folder, n))
+                        os.remove(leftover)
         finally:
             shutil.rmtree(self._tmpdir, ignore_errors=True)
 
@@ -316,12 +315,6 @@ class PngSequenceWriter(FrameWriter):
         """Remove the temporary folder and its frames."""
         self._closed = True
         shutil.rmtree(self._tmpdir, ignore_errors=True)
-
-
-def _pattern_regex(pattern: str) -> "re.Pattern":
-    """The file names a printf pattern such as ``f_%04d.png`` produces, as a regular expression."""
-    m = _PATTERN.search(pattern)
-    return re.compile(re.escape(pattern[: m.start()]) + r"\d+" + re.escape(pattern[m.end():]))
 
 
 # ------------------------------------------------------------------------------------- output kinds
@@ -364,7 +357,7 @@ def output_kind(path: str | os.PathLike) -> str:
     kind = SUFFIXES.get(os.path.splitext(path)[1].lower())
     if kind is None:
         raise unknown_kind(path, SUFFIXES)
-    if kind == "png" and _PATTERN.search(os.path.basename(path)):
+    if kind == "png" and FIELD.search(os.path.basename(path)):
         return "png-sequence"
     return kind
 
