@@ -7,7 +7,8 @@ For each mesh size (icospheres, deformed every frame) and resolution it measures
               EGL), colour + depth read back, pyrender's PBR shader; same camera and lights as fapstream
   render-pbr  fapstream's Renderer with pyrender's PBR shader (shading="pbr"): fixed index buffers, only
               positions + normals re-uploaded, sparse float32 normals, MSAA off, colour-only read-back
-  render      fapstream's Renderer as shipped (shading="fast": its lean Blinn-Phong shaders)
+  render      fapstream's Renderer as shipped (shading="skin": its skin shaders; the one-time occlusion bake is
+              set-up, outside the rate; scripts/bench_look.py compares it with the old lean look on real faces)
   serial      render_clip(workers=1) to MP4: render + libx264 encode (ffmpeg fed through a pipe by a thread)
   parallel    render_clip(workers=N) to MP4: N processes (this one included) on contiguous ranges with work
               stealing, segments joined without re-encoding
@@ -133,7 +134,9 @@ def child(mode: str, size: str, width: int, height: int, frames: int, workers: i
     elif mode in ("render", "render-pbr"):
         from fapstream.render import Renderer, RenderSettings
 
-        settings = RenderSettings(width=width, height=height, shading="pbr" if mode == "render-pbr" else "fast")
+        settings = RenderSettings(width=width, height=height)
+        if mode == "render-pbr":
+            settings = settings.with_(shading="pbr")
         with Renderer(faces, neutral, settings=settings) as r:
             n, took = _steady(lambda i: r.render(src.positions(i)), frames, seconds)
             platform = r.platform

@@ -1,6 +1,6 @@
 #!/usr/bin/env python
-"""Regenerate the pictures in docs/img (bank contact sheets, region layouts, stills of played samples), as
-small palette PNGs. Usage: python scripts/make_docs_images.py (the ICT sheet needs ../shared)."""
+"""Regenerate the pictures in docs/img (bank contact sheets, region layouts, the six expressions on both faces,
+stills of played samples on both faces), as small palette PNGs. Usage: python scripts/make_docs_images.py"""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from PIL import Image
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "docs" / "img"
-ICT = ROOT.parent / "shared" / "facebanks" / "ict-facekit"
+SIX = ["joy_high", "sadness_high", "anger_high", "fear_high", "disgust_high", "surprise_high"]
 
 
 def shrink(src: str, dst: Path) -> None:
@@ -40,16 +40,22 @@ def main() -> None:
         shrink(t, OUT / "bank_default_34.png")
         regions_picture(bank, t)  # what `fapplay bank preview default --regions` draws
         shrink(t, OUT / "regions_default.png")
-        if (ICT / "generic_neutral_mesh.obj").is_file():
-            ict = load_bank(f"ict:{ICT}")
-            contact_sheet(ict, t, cell=(128, 160), columns=8)
-            shrink(t, OUT / "bank_ict.png")
-            regions_picture(ict, t)
-            shrink(t, OUT / "regions_ict.png")
+        ict = load_bank("ict")  # shipped in the package
+        contact_sheet(ict, t, cell=(128, 160), columns=8)
+        shrink(t, OUT / "bank_ict.png")
+        regions_picture(ict, t)
+        shrink(t, OUT / "regions_ict.png")
+        for word, b in (("default", bank), ("ict", ict)):  # the six basic expressions, front and 3/4
+            contact_sheet(b, t, cell=(160, 192), columns=7, labels=SIX)
+            shrink(t, OUT / f"six_{word}.png")
+            contact_sheet(b, t, cell=(160, 192), columns=7, yaw=35, labels=SIX)
+            shrink(t, OUT / f"six_{word}_34.png")
         for name, frame in (("smile", 40), ("blink_turn", 50), ("surprise", 30)):
-            p = os.path.join(tmp, f"{name}.png")
-            play(ROOT / "samples" / f"{name}.fap", p, PlayOptions(size=(320, 240), frames=(frame, frame + 1)))
-            shrink(p, OUT / f"still_{name}.png")
+            for word, suffix in (("default", ""), ("ict", "_ict")):
+                p = os.path.join(tmp, f"{name}{suffix}.png")
+                play(ROOT / "samples" / f"{name}.fap", p, PlayOptions(size=(320, 240), frames=(frame, frame + 1),
+                                                                      bank=word))
+                shrink(p, OUT / f"still_{name}{suffix}.png")
 
 
 if __name__ == "__main__":

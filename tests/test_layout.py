@@ -24,6 +24,7 @@ ALLOWED = {
     "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solvers", "render",
                  "gltf", "speech"},  # speech: pipeline/speech.py plays timed phones
     "speech": {"errors", "util", "mpeg4"},
+    "track": {"errors", "util"},
     "live": {"errors", "util", "mpeg4", "face", "bank", "solvers", "gltf", "pipeline"},
     "api": {"errors", "util", "mpeg4", "bank", "solvers", "render", "pipeline"},
     "testing": {"errors", "util", "imagecmp", "pipeline", "render"},

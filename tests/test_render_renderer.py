@@ -58,9 +58,12 @@ def test_rendering_is_deterministic_and_follows_the_positions():
 def test_parts_get_their_materials_and_hidden_parts_are_not_drawn():
     names = ("skin", "mouth", "sclera", "pupil", "cornea", "earring")
     faces, verts, part = parts_mesh(names, columns=3)
+    with Renderer(faces, verts, part, names, settings=RenderSettings(width=192, height=128, shading="fast")) as r:
+        assert [p.name for p in r._parts] == ["skin", "mouth", "sclera", "pupil", "earring"]
     with Renderer(faces, verts, part, names, settings=RenderSettings(width=192, height=128)) as r:
         img = r.render(verts).astype(int)
-        assert [p.name for p in r._parts] == ["skin", "mouth", "sclera", "pupil", "earring"]
+        # the skin shading draws the hidden cornea's glint, after every other part
+        assert [p.name for p in r._parts] == ["skin", "mouth", "sclera", "pupil", "earring", "cornea"]
         view = r.camera
     centres = {}
     for k, name in enumerate(names):
@@ -71,7 +74,7 @@ def test_parts_get_their_materials_and_hidden_parts_are_not_drawn():
     assert lum["pupil"] < lum["skin"] / 4
     assert centres["mouth"][0] > centres["mouth"][2]  # dark red
     assert lum["sclera"] > lum["skin"]
-    np.testing.assert_array_equal(centres["cornea"], bg_pixel(RenderSettings()))
+    np.testing.assert_array_equal(centres["cornea"], bg_pixel(RenderSettings()))  # no surface, only its glint
     np.testing.assert_allclose(centres["earring"], centres["skin"], atol=8)  # unknown names render as skin
 
 

@@ -12,6 +12,7 @@ unit), ``ict`` / ``ict@rig`` / ``ict:PATH`` / ``ict:PATH@rig``, ``dir:PATH`` (it
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -189,10 +190,16 @@ def _built_bank(rig_spec: str, recipes: str) -> Bank:
                   lambda bank, tmp: bank.save(tmp), Bank.load)
 
 
+PROVENANCE_KEYS = ("source", "sources")  # rig metadata saying where it was read from
+
+
 def rig_fingerprint(rig: Rig) -> str:
-    """A content hash of a rig (geometry, targets, FP map, parts): the cache key of banks built from it."""
+    """A content hash of a rig (geometry, targets, FP map, parts, metadata): the cache key of banks built from it.
+    A bank keeps the rig's metadata (its contact rules, say), so that is part of the key, except where the rig
+    was read from: the same files elsewhere make the same bank."""
+    meta = {k: v for k, v in rig.meta.items() if k not in PROVENANCE_KEYS}
     parts = [rig.name, rig.neutral.tobytes(), rig.faces.tobytes(), rig.face_part.tobytes(), repr(rig.part_names),
-             repr(sorted(rig.fp.items()))]
+             repr(sorted(rig.fp.items())), json.dumps(meta, sort_keys=True, default=str)]
     for k in sorted(rig.targets):
         parts += [k, rig.targets[k].tobytes()]
     for side in sorted(rig.eye_vertices):

@@ -510,7 +510,7 @@ def brow_outline() -> dict:
     r = 0.5 * (up[0] - lo[0])
     ang = np.linspace(np.pi / 2, 3 * np.pi / 2, 7)[1:-1]
     cap = np.stack([xs[0] + 0.6 * r * np.cos(ang), lo[0] + r + r * np.sin(ang)], 1)
-    xy = np.concatenate([np.stack([xs, lo], 1), np.stack([xs[::-1][1:], up[::-1][1:]], 1), cap[::-1]])
+    xy = np.concatenate([np.stack([xs, lo], 1), np.stack([xs[::-1][1:], up[::-1][1:]], 1), cap])  # cap: top to bottom
     pts = cast_front(xy)
     d = _unit(pts - ORIGIN)
     return {"dirs": d, "poly": d[:, :2] / d[:, 2:3], "xy": xy}

@@ -31,10 +31,11 @@ import numpy as np
 
 from ..face.aus import ACTION_UNITS
 from ..util.geometry import vertex_normals
-from .geometry import JAW_HINGE, MOUTH_W, MOUTH_Y, MOUTH_Z, MX, N_EYE, N_MOUTH, HeadGeometry
+from .geometry import JAW_HINGE, MOUTH_W, MOUTH_Y, MOUTH_Z, MX, N_EYE, N_MOUTH, PART_LIST, HeadGeometry
 from .sdf import skin_sdf
 
 MOUTH_CORNER = np.array([MOUTH_W, MOUTH_Y + 0.03, 9.27])
+BROW_BAND_RINGS = 3  # edge rings of skin around the brows that move with them (see brows_as_one)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -63,6 +64,8 @@ class FaceContext:
     V: np.ndarray  # (V, 3) neutral positions
     N: np.ndarray  # (V, 3) unit normals
     S: np.ndarray  # (V, 3) smooth 'sliding' directions' normal: the skin SDF gradient (ignores lips and lids)
+    level: np.ndarray  # (V,) the skin SDF at each neutral vertex (0 on the skin; lids, lips are off it)
+    brow_band: np.ndarray  # (V,) bool: the brows and the skin within a few millimetres of them
     free: np.ndarray  # (V,) how much ordinary muscle pull a vertex takes (0 on rigid parts, lid rims, deep mouth)
     lower: np.ndarray  # (V,) 1 on the lower-lip / jaw side of the mouth, 0 on the upper side
     jaw: np.ndarray  # (V,) jaw rotation weight
@@ -126,12 +129,34 @@ def _jaw_weight(V: np.ndarray, t: np.ndarray, sin_psi: np.ndarray, geo: HeadGeom
     return w, lower
 
 
+def _mesh_smooth(w: np.ndarray, F: np.ndarray, free: np.ndarray, iterations: int = 12) -> np.ndarray:
+    """(V,) field w averaged over mesh neighbours ``iterations`` times on the ``free`` vertices (the others
+    hold): a weight the mesh samples across a steep ramp (the jaw's split beside the mouth corners, a few
+    millimetres wide) would otherwise fold the triangles spanning it."""
+    from scipy.sparse import coo_matrix
+
+    n = len(w)
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    A = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
+    A.data[:] = 1.0  # each neighbour once, however many triangles share the edge
+    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
+    out = w.copy()
+    for _ in range(iterations):
+        out = np.where(free, (A @ out) / deg, out)
+    return out
+
+
 def context(geo: HeadGeometry) -> FaceContext:
     """The muscle model's view of a head."""
     V = geo.V
     N = vertex_normals(V, geo.F)
     t, side, sin_psi = mouth_fields(geo, V)
     jaw, lower = _jaw_weight(V, t, sin_psi, geo)
+    skin = np.zeros(len(V), bool)
+    skin[geo.F[geo.part == PART_LIST.index("skin")].ravel()] = True
+    skin &= np.isnan(t) | (t < 0)  # not the lips: they split sharply at the contact line
+    jaw = _mesh_smooth(jaw, geo.F, skin)
+    lower = _mesh_smooth(lower, geo.F, skin)
     free = np.ones(len(V))
     for g in ("teeth_upper", "teeth_lower", "tongue", "eyeball_L", "eyeball_R", "ear_L", "ear_R"):
         free[geo.groups[g]] = 0.0
@@ -147,18 +172,36 @@ def context(geo: HeadGeometry) -> FaceContext:
         for ids in [e["margin"], e["rim"], *e["lining"], np.array([e["back"]])]:
             free[ids] = 0.0
     left = 0.5 + 0.5 * np.tanh(V[:, 0] / 0.35)
-    return FaceContext(V=V, N=N, S=sdf_normals(V), free=free, lower=lower, jaw=jaw, left=left, mouth_t=t,
-                       mouth_side=side, mirror=geo.mirror, geo=geo)
+    brow = np.zeros(len(V), bool)
+    brow[geo.F[geo.part == PART_LIST.index("brows")].ravel()] = True
+    band = brow.copy()
+    for _ in range(BROW_BAND_RINGS):
+        band[geo.F[band[geo.F].any(axis=1)].ravel()] = True
+    band &= free >= 1.0
+    return FaceContext(V=V, N=N, S=sdf_normals(V), level=skin_sdf(V), brow_band=band, free=free, lower=lower,
+                       jaw=jaw, left=left, mouth_t=t, mouth_side=side, mirror=geo.mirror, geo=geo)
 
 
 # ----------------------------------------------------------------------------------------------
 # Primitives (all return (V, 3) displacements)
 # ----------------------------------------------------------------------------------------------
 
-def _tangential(ctx: FaceContext, d: np.ndarray, keep_normal: float = 0.25) -> np.ndarray:
-    """Remove most of the normal component of displacements d (V, 3): skin slides over the skull."""
+def slide(ctx: FaceContext, d: np.ndarray, keep_normal: float = 0.25) -> np.ndarray:
+    """Displacements d (V, 3) as skin sliding over the skull: the tangential part is carried along the skin
+    surface (each moved vertex is put back on its own level set of the skin SDF, so skin pulled over a
+    curved brow ridge or cheek stays on it instead of leaving it along the tangent plane), and
+    ``keep_normal`` of the normal part is kept (bunching, bulging)."""
     nn = np.einsum("ij,ij->i", d, ctx.S)
-    return d - (1.0 - keep_normal) * nn[:, None] * ctx.S
+    t = d - nn[:, None] * ctx.S
+    moved = np.einsum("ij,ij->i", t, t) > 1e-8
+    if moved.any():
+        V = ctx.V[moved]
+        P = V + t[moved]
+        level = ctx.level[moved]
+        for _ in range(2):  # Newton steps onto the level set (the SDF's gradient has unit length)
+            P -= (skin_sdf(P) - level)[:, None] * sdf_normals(P)
+        t[moved] = P - V
+    return t + keep_normal * nn[:, None] * ctx.S
 
 
 def linear_muscle(ctx: FaceContext, attach, insert, pull: float, angle: float = 30.0, reach: float = 2.0,
@@ -182,7 +225,7 @@ def linear_muscle(ctx: FaceContext, attach, insert, pull: float, angle: float = 
                    np.where(D < L + reach, np.cos((D - L) / reach * np.pi / 2), 0.0))
     w = ang * rad * ctx.free * (1.0 if mask is None else mask)
     d = _unit(A - ctx.V) * (pull * w)[:, None]
-    return _tangential(ctx, d, keep_normal)
+    return slide(ctx, d, keep_normal)
 
 
 def blob(ctx: FaceContext, centre, radii) -> np.ndarray:
@@ -284,35 +327,41 @@ def _lid_columns(ctx: FaceContext, side: str) -> dict:
     e = geo.eye[side]
     E = e["centre"]
     sh = geo.eye_shape
-    rim = ctx.V[e["rim"]] - E
-    th = np.arctan2(rim[:, 1], rim[:, 2])  # angle in the y-z plane; rotation about x changes it
-    x = rim[:, 0] * (1 if side == "L" else -1)
     up, lo = sh.upper, sh.lower
-    # the lower rim's angle at each upper rim point's x (and vice versa), for the gap to close
+    return {"E": E, "gap": _ring_gap(ctx.V[e["rim"]] - E, up, lo, side), "up": up, "lo": lo, "e": e}
+
+
+def _ring_gap(rel: np.ndarray, up: np.ndarray, lo: np.ndarray, side: str) -> np.ndarray:
+    """(N,) angle (about x, through the eye centre) each position of a lid ring (offsets rel (N, 3) from the
+    centre, columns in order) must turn to meet the ring's opposite lid at its own x; 0 at the corners."""
+    th = np.arctan2(rel[:, 1], rel[:, 2])  # angle in the y-z plane; rotation about x changes it
+    x = rel[:, 0] * (1 if side == "L" else -1)
     xl, tl = x[lo | ~up], th[lo | ~up]
     o = np.argsort(xl)
     th_lo_at = np.interp(x, xl[o], tl[o])
     xu, tu = x[up | ~lo], th[up | ~lo]
     o = np.argsort(xu)
     th_up_at = np.interp(x, xu[o], tu[o])
-    gap = np.where(up, th - th_lo_at, np.where(lo, th_up_at - th, 0.0))  # (N,) >= 0
-    return {"E": E, "gap": np.maximum(gap, 0.0), "up": up, "lo": lo, "e": e}
+    return np.maximum(np.where(up, th - th_lo_at, np.where(lo, th_up_at - th, 0.0)), 0.0)
 
 
 # lid weights by ring: first skin ring (next to the margin) outward; lining from the rim inward
 _LID_SKIN_UP = [1.0, 1.0, 0.97, 0.9, 0.7, 0.4, 0.15, 0.0]
 _LID_SKIN_LO = [1.0, 0.95, 0.8, 0.55, 0.3, 0.12, 0.03, 0.0]
 _LID_LINING = [1.0, 0.97, 0.85, 0.55, 0.2, 0.0, 0.0]
+_CHEEK_PUSH = [0.15, 0.4, 0.6, 0.6, 0.45, 0.25, 0.08, 0.0]  # a raised cheek bunches the lower lid skin, not its margin
 
 
 def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, upper_deg: float = 0.0,
-         lower_deg: float = 0.0, skin_up=None, skin_lo=None, swell: float = 0.0) -> np.ndarray:
+         lower_deg: float = 0.0, skin_up=None, skin_lo=None, swell: float = 0.0, rims: float = 1.0) -> np.ndarray:
     """Eyelids turned about the eyeball centre.
 
     ``upper``/``lower``: fraction of the opening each lid closes (upper moves down, lower moves up);
     ``upper_deg``/``lower_deg``: extra rotation in degrees (positive closes). Weights per ring fade from the rim.
     ``swell``: the moved lid also stands off the eyeball by this fraction of its radius, so that blends of
-    lid targets (straight lines between rotations) keep clear of the eyeball.
+    lid targets (straight lines between rotations) keep clear of the eyeball. ``rims``: how much the lid
+    margins (rim, margin, lining) turn with the skin; 0 bunches the lid skin only (a cheek pushing it up),
+    which no lid closing at the same time can run into.
     """
     c = _lid_columns(ctx, side)
     e, E = c["e"], c["E"]
@@ -324,20 +373,49 @@ def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, up
     skin_lo = _LID_SKIN_LO if skin_lo is None else skin_lo
     n = len(ctx.V)
     ang = np.zeros(n)
-    rings = [(e["rim"], 1.0, 1.0), (e["margin"], 1.0, 1.0)]
+    rings = [(e["rim"], rims, rims), (e["margin"], rims, rims)]
     for k, ids in enumerate(e["skin"][::-1]):  # nearest first
         rings.append((ids, skin_up[k], skin_lo[k]))
     for k, ids in enumerate(e["lining"]):
-        rings.append((ids, _LID_LINING[k], _LID_LINING[k]))
+        rings.append((ids, rims * _LID_LINING[k], rims * _LID_LINING[k]))
     wgt = np.zeros(n)
+    # where each rim goes: its angle about x after the turn, as a line over x for each lid
+    sgn = 1 if side == "L" else -1
+    rim = ctx.V[e["rim"]] - E
+    target = np.arctan2(rim[:, 1], rim[:, 2]) - ang_col
+    lines = {}
+    for key, cols in (("up", c["up"]), ("lo", c["lo"])):
+        xs = rim[cols, 0] * sgn
+        o = np.argsort(xs)
+        lines[key] = (xs[o], target[cols][o])
     for ids, wu, wl in rings:
-        ang[ids] = ang_col * np.where(c["up"], wu, wl)
+        a = ang_col * np.where(c["up"], wu, wl)
+        # a closing ring never turns past the line its own lid's rim goes to: near the corners the rings run
+        # up and down, and a column's angle would carry them across the rim, and the upper across the lower
+        rel = ctx.V[ids] - E
+        th = np.arctan2(rel[:, 1], rel[:, 2])
+        xs = rel[:, 0] * sgn
+        room_up = th - np.interp(xs, *lines["up"])
+        room_lo = np.interp(xs, *lines["lo"]) - th
+        cap = np.where(c["up"], np.maximum(room_up, 0.0), np.maximum(room_lo, 0.0))
+        closing = (np.sign(a) == np.where(c["up"], 1.0, -1.0)) & (c["up"] | c["lo"])
+        ang[ids] = np.where(closing & (np.abs(a) > cap), np.sign(a) * cap, a)
         wgt[ids] = np.where(c["up"] | c["lo"], np.where(c["up"], wu, wl), 0.0)
+    # across the corners the upper columns turn down and the lower ones up: smoothed over the lid skin and
+    # lining (the rim and margin hold), the skin between them stretches instead of folding
+    soft = np.zeros(n, bool)
+    for ids in list(e["skin"]) + list(e["lining"]):
+        soft[ids] = True
+    ang = _mesh_smooth(ang, ctx.geo.F, soft, iterations=6)
     sel = ang != 0
     d = np.zeros_like(ctx.V)
     if sel.any():
         P = rotate_x(ctx.V[sel], E, ang[sel])
-        P = E + (P - E) * (1.0 + swell * wgt[sel])[:, None]
+        # the stand-off scales the offset from the centre across the lid (y, z), not along it (x): the corners,
+        # which do not turn, would otherwise be pinched by lid skin swelling toward them
+        grow = np.ones((int(sel.sum()), 3))
+        grow[:, 1:] += (swell * wgt[sel])[:, None]
+        P = E + (P - E) * grow
         d[sel] = P - ctx.V[sel]
     return d
 
@@ -352,9 +430,16 @@ def _region_y(ctx, lo, hi, x_lo, x_hi, soft=0.6):
             * _smoothstep((x_hi - x) / soft) * _smoothstep((ctx.V[:, 2] - 4.0) / 2.0))
 
 
+def _above_lids(c):
+    """(V,) frontalis reach: full on the brows, fading over the upper lid, so a raised brow stretches the lid
+    skin instead of dragging (and folding) it over the lid rings, which follow only the lids."""
+    return _smoothstep((c.V[:, 1] - 0.9) / 1.0)
+
+
 def _au1(c):  # inner brow raiser: medial frontalis, forehead furrows curved up in the middle
     L = c.left
-    d = linear_muscle(c, (1.2, 9.8, 6.8), (1.3, 1.75, 9.45), 0.85, angle=22, reach=2.2, mask=L, start=0.25)
+    d = linear_muscle(c, (1.2, 9.8, 6.8), (1.3, 1.75, 9.45), 1.4, angle=22, reach=2.2, mask=L * _above_lids(c),
+                      start=0.25)
     y = c.V[:, 1] - 0.25 * np.exp(-(c.V[:, 0] / 1.5) ** 2)
     d += grooves(c, y, [3.4, 4.5, 5.6], 0.16, 0.07,
                  _region_y(c, 2.9, 6.4, -2.6, 3.0) * L * np.exp(-((c.V[:, 0] - 0.6) / 2.2) ** 2))
@@ -363,7 +448,8 @@ def _au1(c):  # inner brow raiser: medial frontalis, forehead furrows curved up 
 
 def _au2(c):  # outer brow raiser: lateral frontalis
     L = c.left
-    d = linear_muscle(c, (3.8, 9.4, 5.9), (3.9, 2.0, 8.7), 0.75, angle=22, reach=2.0, mask=L, start=0.25)
+    d = linear_muscle(c, (4.5, 9.2, 5.3), (4.7, 1.7, 8.1), 1.6, angle=21, reach=2.0, mask=L * _above_lids(c),
+                      start=0.25)
     d += grooves(c, c.V[:, 1] + 0.08 * (c.V[:, 0] - 3.0) ** 2, [3.5, 4.6, 5.6], 0.16, 0.06,
                  _region_y(c, 2.9, 6.4, 1.6, 6.0) * L)
     return d
@@ -371,12 +457,14 @@ def _au2(c):  # outer brow raiser: lateral frontalis
 
 def _au4(c):  # brow lowerer: corrugator (down and in), procerus; glabella wrinkles
     L = c.left
-    d = linear_muscle(c, (0.5, 1.2, 9.4), (2.7, 2.2, 9.3), 0.45, angle=28, reach=1.8, mask=L, start=0.15)
-    d += move(c, (1.8, 1.9, 9.4), (1.7, 1.0, 2.0), (-0.05, -0.42, 0.05), mask=L)
+    d = linear_muscle(c, (0.5, 1.2, 9.4), (2.7, 2.2, 9.3), 0.7, angle=28, reach=1.8, mask=L, start=0.15)
+    # the whole brow comes down (depressor supercilii, orbicularis' brow part), the inner end most, sliding
+    # over the brow ridge
+    d += slide(c, move(c, (2.1, 2.1, 9.3), (2.4, 1.3, 2.0), (-0.1, -0.65, 0.05), mask=L), keep_normal=0.5)
     d += move(c, (0.0, 1.8, 9.7), (0.9, 1.1, 2.0), (0.0, -0.25, 0.0), mask=L)  # procerus
     x = c.V[:, 0]
     reg = _region_y(c, 0.6, 3.4, -0.2, 1.6, soft=0.35) * L
-    d += grooves(c, x, [0.42], 0.09, 0.11, reg)
+    d += grooves(c, x, [0.42], 0.09, 0.08, reg)  # one vertical glabella line each side, not a disgust's pinch
     d += bulge(c, (1.2, 1.8, 9.6), (0.6, 0.5, 1.0), 0.08, mask=L)
     d += grooves(c, c.V[:, 1], [0.55], 0.12, 0.05, _region_y(c, 0.1, 1.1, -0.2, 0.9, soft=0.3) * L)
     return d
@@ -391,7 +479,7 @@ def _au6(c):  # cheek raiser: orbital orbicularis oculi; cheek up and out, crow'
     d = move(c, (3.7, -2.4, 8.4), (1.9, 1.5, 2.0), (0.05, 0.42, 0.05), mask=L)
     d += bulge(c, (3.8, -2.3, 8.5), (1.5, 1.1, 1.5), 0.2, mask=L)
     d += move(c, (4.3, 1.7, 8.2), (1.3, 0.8, 2.0), (-0.05, -0.16, 0.0), mask=L)  # lateral brow down
-    d += lids(c, "L", lower=0.2, upper=0.06)
+    d += lids(c, "L", lower=0.2, skin_lo=_CHEEK_PUSH, rims=0.0)  # the cheek bunches the lower lid's skin
     # crow's feet: grooves fanning from the outer eye corner
     v = c.V - np.array([4.45, 0.1, 7.3])
     ang = np.degrees(np.arctan2(v[:, 1], v[:, 0]))
@@ -441,7 +529,7 @@ def _au12(c):  # lip corner puller: zygomaticus major; cheek bulge, nasolabial f
     d = linear_muscle(c, (5.4, -1.4, 6.5), MOUTH_CORNER, 1.05, angle=24, reach=2.4, mask=L, start=0.3)
     d += bulge(c, (3.5, -3.2, 8.7), (1.4, 1.2, 1.6), 0.32, mask=L)
     d += _fold_smile(c)
-    d += lids(c, "L", lower=0.1)
+    d += lids(c, "L", lower=0.1, skin_lo=_CHEEK_PUSH, rims=0.0)
     return d
 
 
@@ -463,7 +551,7 @@ def _au14(c):  # dimpler: buccinator pulls the corner back toward the molars, di
 
 def _au15(c):  # lip corner depressor: depressor anguli oris
     L = c.left
-    return linear_muscle(c, (3.5, -9.9, 7.3), MOUTH_CORNER, 0.6, angle=26, reach=2.0, mask=L, start=0.2)
+    return linear_muscle(c, (3.5, -9.9, 7.3), MOUTH_CORNER, 0.85, angle=26, reach=2.0, mask=L, start=0.2)
 
 
 def _au16(c):  # lower lip depressor: lower lip down and out, lower teeth show
@@ -610,6 +698,47 @@ def mirror_target(d: np.ndarray, mirror: np.ndarray) -> np.ndarray:
     return out
 
 
+def brows_as_one(ctx: FaceContext, d: np.ndarray, iterations: int = 8) -> np.ndarray:
+    """d (V, 3) with the brows and a band of skin around them moving as one: the displacement is averaged over
+    mesh neighbours there, so a brow sliding a centimetre over the brow ridge carries the skin along its
+    outline with it and the stretch spreads over the forehead and lid instead of creasing at the outline."""
+    band = ctx.brow_band
+    if not band.any():
+        return d
+    out = d.copy()
+    for k in range(3):
+        out[:, k] = _mesh_smooth(d[:, k], ctx.geo.F, band, iterations)
+    return out
+
+
+def lip_contact(ctx: FaceContext, d: np.ndarray) -> np.ndarray:
+    """(V, 3) correction that keeps the lips from passing through each other under displacement d: where the
+    lower lip's contact line would rise above the upper one's (a chin raiser pushing up, a lip roll), the
+    lips meet halfway, the upper pushed up and the lower down, fading over the red lips and the skin beside."""
+    geo = ctx.geo
+    ring = np.asarray(geo.mouth["contact"])
+    side = ctx.mouth_side[ring]
+    up, lo = ring[side > 0], ring[side < 0]
+    corr = np.zeros_like(d)
+    if not len(up) or not len(lo):
+        return corr
+    P = ctx.V + d
+    xs = ctx.V[lo, 0]
+    o = np.argsort(xs)
+    gap0 = ctx.V[up, 1] - np.interp(ctx.V[up, 0], xs[o], ctx.V[lo, 1][o])  # the neutral's gap, >= 0
+    over = np.interp(ctx.V[up, 0], xs[o], P[lo, 1][o]) - P[up, 1] + gap0
+    if not (over > 1e-6).any():
+        return corr
+    xu = ctx.V[up, 0]
+    ou = np.argsort(xu)
+    t = np.nan_to_num(ctx.mouth_t, nan=-9.0)
+    zone = _smoothstep((t + 0.8) / 0.8) * _smoothstep((2.2 - t) / 0.6) * ctx.free
+    half = 0.5 * np.interp(ctx.V[:, 0], xu[ou], np.maximum(over, 0.0)[ou]) * zone
+    sgn = np.where(ctx.mouth_side > 0, 1.0, np.where(ctx.mouth_side < 0, -1.0, 0.0))
+    corr[:, 1] = half * np.nan_to_num(sgn)
+    return corr
+
+
 def action_units(geo: HeadGeometry) -> dict[str, np.ndarray]:
     """Every AU target of :mod:`fapstream.face.aus` for the head: name -> (V, 3) float32 displacement."""
     missing = set(ACTION_UNITS) - set(_BUILDERS)
@@ -620,6 +749,8 @@ def action_units(geo: HeadGeometry) -> dict[str, np.ndarray]:
     out = {}
     for au_id, au in ACTION_UNITS.items():
         d = _BUILDERS[au_id](ctx)
+        d += lip_contact(ctx, d)
+        d = brows_as_one(ctx, d)
         d[rigid] = 0.0
         if au.sided:
             out[f"{au_id}_L"] = d.astype(np.float32)

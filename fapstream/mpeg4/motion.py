@@ -78,6 +78,21 @@ def _no_high_level(v: Viseme | None, e: Expression | None) -> bool:
     return v_off and e_off
 
 
+def linear_faps(fp_ids: Sequence[str]) -> list:
+    """The linear FAPs (table order) that move a feature point among ``fp_ids``."""
+    have = set(fp_ids)
+    return [f for f in FAPS if f.kind == LINEAR and f.fp in have]
+
+
+def fap_components(fp_ids: Sequence[str]) -> np.ndarray:
+    """(P, 3) bool: the FP components (rows in ``fp_ids`` order, axes x y z) some linear FAP moves."""
+    index = {p: i for i, p in enumerate(fp_ids)}
+    out = np.zeros((len(index), 3), bool)
+    for f in linear_faps(fp_ids):
+        out[index[f.fp], int(np.abs(f.direction).argmax())] = True
+    return out
+
+
 class FapToMotion:
     """Turns FAP frames into :class:`FrameTargets` for one face (its FP ids and FAPU).
 
@@ -97,7 +112,7 @@ class FapToMotion:
             self.used[:] = False
             for n in used:
                 self.used[int(n) - 1] = True
-        lin = [f for f in FAPS if f.kind == LINEAR and f.fp in index]
+        lin = linear_faps(index)
         # FAPs that move a point this face does not have: reported by the player, never solved
         self.unsupported = tuple(f.number for f in FAPS if f.kind == LINEAR and f.fp not in index)
         self._lin = np.array([f.index for f in lin], dtype=np.intp)

@@ -1,4 +1,9 @@
-"""The offscreen renderer: fixed topology in GL buffers, per frame only positions and normals change."""
+"""The offscreen renderer: fixed topology in GL buffers, per frame only positions and normals change.
+
+Each part's vertex buffer holds one row per vertex: position and normal (rewritten every frame), and with
+the skin shading four more floats, pyrender's COLOR_0, whose red channel is the baked ambient occlusion
+(:mod:`.ao`, set once); the upload rewrites whole rows, so the layout stays the one pyrender made.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +15,10 @@ import weakref
 import numpy as np
 
 from ..errors import ConfigError, RenderError
+from . import ao as ao_bake
 from . import gl
 from .camera import CameraView, resolve_camera
-from .lights import light_pose, preset
+from .lights import HEMISPHERE, light_pose, preset
 from .materials import Material, material_for
 from .normals import VertexNormals
 from .settings import RenderSettings
@@ -32,8 +38,10 @@ def renderer_is_open() -> bool:
 class _Part:
     """One drawable part: the vertices it uses (global ids), its rows in the upload buffer and its material."""
 
-    def __init__(self, name: str, material: Material, vertex_ids: np.ndarray, local_faces: np.ndarray, row0: int):
+    def __init__(self, name: str, material: Material, vertex_ids: np.ndarray, local_faces: np.ndarray, row0: int,
+                 index: int = 0):
         self.name = name
+        self.index = index  # into the renderer's part_names
         self.material = material
         self.vertex_ids = vertex_ids  # (n,) indices into the full vertex array
         self.local_faces = local_faces  # (t, 3) uint32 indices into vertex_ids
@@ -41,18 +49,22 @@ class _Part:
         self.buffer_id: int | None = None
 
 
-def split_parts(faces: np.ndarray, face_part: np.ndarray, part_names: tuple[str, ...], materials=None) -> list[_Part]:
-    """Group (T, 3) triangles by part into drawable parts with compact local indices; hidden parts are dropped."""
-    parts = []
-    row = 0
+def split_parts(faces: np.ndarray, face_part: np.ndarray, part_names: tuple[str, ...], materials=None,
+                glints: bool = False) -> list[_Part]:
+    """Group (T, 3) triangles by part into drawable parts with compact local indices; hidden parts are dropped,
+    except, with ``glints``, the glint parts (a material's ``glint``), which come after every other part."""
+    drawn = []
     for p, name in enumerate(part_names):
         material = material_for(name, materials)
         mask = face_part == p
-        if not material.visible or not mask.any():
-            continue
+        if mask.any() and (material.visible or (glints and material.glint)):
+            drawn.append((not material.visible, p, name, material, mask))
+    parts = []
+    row = 0
+    for _, p, name, material, mask in sorted(drawn, key=lambda d: d[:2]):  # glints last, else part order
         tri = faces[mask]
         ids, local = np.unique(tri.ravel(), return_inverse=True)
-        parts.append(_Part(name, material, ids, local.reshape(-1, 3).astype(np.uint32), row))
+        parts.append(_Part(name, material, ids, local.reshape(-1, 3).astype(np.uint32), row, p))
         row += len(ids)
     return parts
 
@@ -144,14 +156,17 @@ class Renderer:
         self.n_faces = len(faces)
         self.part_names = part_names
 
-        self._parts = split_parts(faces, face_part, part_names, settings.materials)
-        if not self._parts:
+        self._parts = split_parts(faces, face_part, part_names, settings.materials, glints=settings.shading == "skin")
+        if not any(p.material.visible for p in self._parts):
             raise ConfigError("nothing to draw: every part is hidden or empty")
         _warn_if_inconsistent_winding(faces, settings.cull_back_faces)
         rows = np.concatenate([p.vertex_ids for p in self._parts])  # (R,) upload order
         self._rows = rows
         self._normals = VertexNormals(faces, V, weighting=settings.normals, rows=rows)
-        self._vbuf = np.zeros((len(rows), 6), np.float32)  # (R, 6): position, normal, as the VBOs lay them out
+        self._skin = settings.shading == "skin"
+        # (R, 6): position, normal, as the VBOs lay them out; skin shading (R, 10): + COLOR_0 (occlusion, 1, 1, 1)
+        self._vbuf = np.ones((len(rows), 10 if self._skin else 6), np.float32)
+        self._faces, self._face_part = faces, face_part  # for the occlusion bake once GL is open
         w, h = settings.size
         self.camera: CameraView = resolve_camera(settings.camera, neutral, frame_vertices, w / h)
 
@@ -189,15 +204,26 @@ class Renderer:
 
         scene = pyrender.Scene(bg_color=tuple(s.background) + (1.0,), ambient_light=(s.ambient,) * 3)
         self._fill_buffer(neutral)
+        if self._skin and s.ambient_occlusion:
+            self._vbuf[:, 6] = self._bake_occlusion(neutral)
         primitives = []
         for part in self._parts:
             m = part.material
-            mat = pyrender.MetallicRoughnessMaterial(
-                baseColorFactor=m.linear_rgba(), metallicFactor=m.metallic, roughnessFactor=m.roughness,
-                alphaMode="OPAQUE", doubleSided=not s.cull_back_faces, name=part.name)
+            glint = not m.visible  # a glint part: its highlights only, blended over what is behind
+            kw = dict(baseColorFactor=m.linear_rgba(), metallicFactor=m.metallic, roughnessFactor=m.roughness,
+                      alphaMode="BLEND" if glint else "OPAQUE", doubleSided=not s.cull_back_faces, name=part.name)
             data = self._vbuf[part.rows]
-            primitives.append(pyrender.Primitive(positions=data[:, :3], normals=data[:, 3:],
-                                                 indices=part.local_faces, material=mat, mode=4))
+            if self._skin:
+                wrap = np.array(m.wrap())
+                look = {"wrap": wrap, "wrap_norm": 1.0 / (1.0 + wrap), "specular": m.specular, "ao": m.ao,
+                        "glint": float(glint)}
+                mat = backend.SkinMaterial(look, **kw)
+                primitives.append(pyrender.Primitive(positions=data[:, :3], normals=data[:, 3:6], color_0=data[:, 6:],
+                                                     indices=part.local_faces, material=mat, mode=4))
+            else:
+                mat = pyrender.MetallicRoughnessMaterial(**kw)
+                primitives.append(pyrender.Primitive(positions=data[:, :3], normals=data[:, 3:6],
+                                                     indices=part.local_faces, material=mat, mode=4))
         scene.add(pyrender.Mesh(primitives, name="mesh"))
         cam = self.camera
         scene.add(pyrender.PerspectiveCamera(yfov=cam.yfov, aspectRatio=cam.aspect, znear=cam.znear,
@@ -207,18 +233,51 @@ class Renderer:
                                               name=spec.name)
             # node names fix the order lights are bound in (see LeanRenderer._bind_lighting)
             scene.add(light, name=f"light-{k}-{spec.name}", pose=light_pose(spec.toward, cam.pose))
+            renderer.light_wrap[f"light-{k}-{spec.name}"] = spec.wrap
         self._scene = scene
         renderer.n_directional_lights = len(scene.directional_light_nodes)
+        sky, ground = HEMISPHERE[s.lights]
+        renderer.hemisphere = (cam.pose[:3, 1].astype(np.float32), np.float32(s.ambient) * np.float32(sky),
+                               np.float32(s.ambient) * np.float32(ground))
         self._flags = pyrender.RenderFlags.OFFSCREEN
         if not s.cull_back_faces:
             self._flags |= pyrender.RenderFlags.SKIP_CULL_FACES
         # the first render puts the primitives into GL; after that only their vertex buffers are rewritten
         renderer.render(scene, self._flags)
         for part, prim in zip(self._parts, primitives, strict=True):
-            part.buffer_id = prim._buffers[0]  # pyrender's interleaved position+normal VBO
+            part.buffer_id = prim._buffers[0]  # pyrender's interleaved position+normal(+COLOR_0) VBO
+            if len(prim.positions) * self._vbuf.shape[1] * 4 != backend.buffer_size(part.buffer_id):
+                raise RenderError(f"internal error: part {part.name}'s vertex buffer is not the layout uploaded")
         log.info("renderer ready: %s, %s, %dx%d, msaa %s, %d vertices, %d triangles in %d parts (%.2f s)",
                  self._platform, info["renderer"], w, h, s.msaa or "off", self.n_vertices, self.n_faces,
                  len(self._parts), time.perf_counter() - t0)
+
+    def _bake_occlusion(self, neutral: np.ndarray) -> np.ndarray:
+        """(R,) baked ambient occlusion of the upload rows (:mod:`.ao`): each part within its ``ao_group``;
+        glint parts receive occlusion but cast none (they are see-through)."""
+        groups = sorted({p.material.ao_group for p in self._parts})
+        receiver = np.full(len(self._faces), -1, np.int16)
+        row_group = np.empty(len(self._rows), np.int64)
+        for p in self._parts:
+            g = groups.index(p.material.ao_group)
+            receiver[self._face_part == p.index] = g
+            row_group[p.rows] = g
+        occluder = receiver.copy()
+        for p in self._parts:
+            if not p.material.visible:
+                occluder[self._face_part == p.index] = -1
+        values = ao_bake.baked(self._faces, neutral, occluder, receiver, self._backend.DepthViews)
+        return values[row_group, self._rows]
+
+    @property
+    def ambient_occlusion(self) -> np.ndarray | None:
+        """(V,) the baked occlusion each vertex renders with (1 = open; a vertex in several parts: the last
+        part's), or None when the shading uses none."""
+        if not (self._skin and self.settings.ambient_occlusion):
+            return None
+        out = np.ones(self.n_vertices, np.float32)
+        out[self._rows] = self._vbuf[:, 6]
+        return out
 
     @property
     def platform(self) -> str:
@@ -233,7 +292,7 @@ class Renderer:
     def _fill_buffer(self, positions: np.ndarray) -> None:
         p = np.asarray(positions, dtype=np.float32)
         self._vbuf[:, :3] = np.take(p, self._rows, axis=0)
-        self._normals(p, out=self._vbuf[:, 3:])
+        self._normals(p, out=self._vbuf[:, 3:6])
 
     def render(self, positions: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 RGB image of the mesh with (V, 3) vertex ``positions``."""

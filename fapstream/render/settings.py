@@ -10,7 +10,7 @@ from .gl import CHOICES as GL_CHOICES
 SIZE_MULTIPLE = 16  # libx264 + yuv420p want even sizes; 16 keeps macroblocks whole, so nothing rescales
 MSAA_CHOICES = (0, 2, 4, 8)
 LIGHT_PRESETS = ("three-point", "headlight")
-SHADINGS = ("fast", "pbr")
+SHADINGS = ("skin", "fast", "pbr")
 
 
 def check_size(width: int, height: int) -> tuple[int, int]:
@@ -70,9 +70,13 @@ class RenderSettings:
     camera: CameraSettings = field(default_factory=CameraSettings)
     lights: str = "three-point"  # or "headlight" (one light at the camera)
     light_intensity: float = 1.0  # scales every light of the preset
-    ambient: float = 0.05  # flat ambient term, linear units
+    ambient: float = 0.05  # ambient term, linear units (skin shading: a sky and a ground share, lights.HEMISPHERE)
     materials: dict | None = None  # part name -> Material or dict of Material fields, overriding the defaults
-    shading: str = "fast"  # "fast": lean Blinn-Phong shaders (default); "pbr": pyrender's own, several times slower
+    # "skin" (default): wrapped diffuse, soft Fresnel specular per part, baked ambient occlusion (shaders/skin.*);
+    # "fast": the lean Blinn-Phong shaders of the look before (shaders/mesh.*), about as fast;
+    # "pbr": pyrender's own Cook-Torrance shaders, several times slower
+    shading: str = "skin"
+    ambient_occlusion: bool = True  # skin shading: bake per-vertex ambient occlusion once per mesh (cached)
     normals: str = "area"  # vertex-normal weighting: "area" or "angle"
     cull_back_faces: bool = True  # skip triangles facing away; the mesh must be wound counter-clockwise outward
 

@@ -31,7 +31,8 @@ import numpy as np
 
 from ..bank.bank import Bank
 from ..errors import ConfigError
-from ..mpeg4.motion import FrameTargets
+from ..face.contact import LIP_MARGIN, meet_lips
+from ..mpeg4.motion import FrameTargets, fap_components
 from ..util.checks import number
 from ..util.text import short_repr
 
@@ -65,6 +66,7 @@ class Problem:
     axis: np.ndarray  # (M,) intp: axis (0, 1, 2) of each component
     rho: np.ndarray  # (M, R) float64: region membership of each component (columns sum <= 1 per row)
     mask: np.ndarray  # (P, 3) bool: the constrained components in FP layout
+    open_share: np.ndarray | None = None  # (R,) share of each region's FAP components the frame leaves open
 
     @property
     def M(self) -> int:
@@ -219,6 +221,14 @@ class Solver(ABC):
         self.seed = int(seed)
         self.R = bank.regions.shape[1] if self.regions else 1
         self.movable = self._movable(bank)
+        # (R,) how much of each region FAPs can constrain: each FAP component the bank moves, by membership
+        comps = fap_components(bank.fp_ids) & self.movable[:, None]
+        member = bank.fp_regions if self.regions else np.ones((bank.P, 1))
+        self._region_size = comps.sum(axis=1) @ member
+        # the face's contact rules (its rig says which: the built-in head's lips; ICT-FaceKit's inner-lip FPs
+        # cross in its own lip rolls, so it has none)
+        contact = bank.meta.get("rig_meta", {}).get("contact", ()) if isinstance(bank.meta, dict) else ()
+        self._lip_margin = LIP_MARGIN * bank.fapu.as_dict()["MNS0"] if "lips" in contact else None
         mode = residual_mode(bank, residual, fields) if self.uses_regions else "off"
         self.residual_step = None
         if mode != "off":
@@ -244,8 +254,12 @@ class Solver(ABC):
             self.residual_step.reset()
 
     def problem(self, targets: FrameTargets, mask: np.ndarray) -> Problem:
-        """Flatten the constrained, fittable components of a frame."""
-        return self.problem_from(targets.disp, mask)
+        """Flatten the constrained, fittable components of a frame (on a face with lip contact, inner-lip
+        targets that would cross meet)."""
+        disp = targets.disp
+        if self._lip_margin is not None:
+            disp = meet_lips(self.bank.fp_ids, self.bank.fp_neutral, disp, mask, self._lip_margin)
+        return self.problem_from(disp, mask)
 
     def problem_from(self, disp: np.ndarray, mask: np.ndarray) -> Problem:
         """Flatten FP targets disp (P, 3) on the components of mask (P, 3) that the bank can move."""
@@ -253,7 +267,8 @@ class Solver(ABC):
         fp, axis = np.nonzero(m)
         A = self.bank.fp_disp[:, fp, axis].T  # (M, K)
         rho = self.bank.fp_regions[fp] if self.regions else np.ones((len(fp), 1))
-        return Problem(A, disp[fp, axis], fp, axis, rho, m)
+        open_share = 1.0 - rho.sum(axis=0) / np.maximum(self._region_size, 1e-12)
+        return Problem(A, disp[fp, axis], fp, axis, rho, m, np.clip(open_share, 0.0, 1.0))
 
     def solve(self, targets: FrameTargets) -> Solution:
         """Solve one frame (frames of a stream must come in order: solvers may carry state)."""

@@ -24,6 +24,11 @@ from . import jit
 from .base import Param, Problem, Solver, register
 from .lsq import normal_equations
 
+# the prior toward few entries where a frame leaves a region's FAPs open (see solvers.lsq); measured on the
+# samples' brow raises, which leave the brows' squeeze unsent: the README's evaluation sends every FAP, so
+# there it changes nothing
+SPARSITY = 0.6
+
 
 @register
 class GASolver(Solver):
@@ -33,16 +38,17 @@ class GASolver(Solver):
     params = {**Solver.params, "generations": Param(int, 1, 10_000), "elites": Param(int, 0, 64),
               "warm": Param(str, choices=("elite", "none", "population")), "polish": Param(int, 0, 1000),
               "ridge": Param(float, 0.0, 1e6), "smooth": Param(float, 0.0, 1e6), "mutation": Param(float, 0.0, 10.0),
-              "wmax": Param(float, 1e-6, 100.0)}
+              "wmax": Param(float, 1e-6, 100.0), "sparsity": Param(float, 0.0, 10.0)}
 
     def __init__(self, bank, seed: int = 0, regions="auto", generations: int = 70, elites: int = 3,
                  warm: str = "elite", polish: int = 30, ridge: float = 1e-5, smooth: float = 0.0,
-                 mutation: float = 0.1, wmax: float = 1.0, residual: str = "auto", **shared):
+                 mutation: float = 0.1, wmax: float = 1.0, residual: str = "auto", sparsity: float = SPARSITY,
+                 **shared):
         if warm not in ("elite", "none", "population"):
             raise ValueError(f"warm must be elite, population or none, got {warm!r}")
         self.generations, self.elites, self.warm = int(generations), int(elites), warm
         self.polish, self.ridge, self.smooth = int(polish), float(ridge), float(smooth)
-        self.mutation, self.wmax = float(mutation), float(wmax)
+        self.mutation, self.wmax, self.sparsity = float(mutation), float(wmax), float(sparsity)
         super().__init__(bank, seed=seed, regions=regions, residual=residual, **shared)  # residual_ridge, fields
 
     def reset(self) -> None:
@@ -67,7 +73,7 @@ class GASolver(Solver):
 
     def _solve(self, prob: Problem):
         K, R = self.bank.K, self.R
-        Q, c, e0 = normal_equations(prob, self.ridge, self.smooth, self.prev)
+        Q, c, e0 = normal_equations(prob, self.ridge, self.smooth, self.prev, self.sparsity)
         u, alpha, mut = self.draw(R, K)
         hist = np.zeros((R, self.generations + 1))
         carried = self._pop if self.warm != "none" else None

@@ -3,10 +3,14 @@ recommended GA shares with it.
 
 Per region r the energy of weights w (K,) is
 
-    E_r(w) = sum_c rho[c, r] (A[c] w - t[c])^2 + lam |w|^2 + lam_t |w - w_prev|^2,   0 <= w <= wmax
+    E_r(w) = sum_c rho[c, r] (A[c] w - t[c])^2 + lam |w|^2 + lam_t |w - w_prev|^2 + lam_1,r sum(w),   0 <= w <= wmax
 
 (rho: how much component c belongs to region r). The ridge ``lam`` is relative to the mean
 diagonal of A^T A so it is unit-free; it pins entries a region's rows leave undetermined to zero.
+``lam_1,r`` (the GA's ``sparsity``) is a prior toward blends of few entries, scaled by the share of the
+region's FAP components the frame leaves open (:attr:`Problem.open_share`): a stream that sends all of
+a region's FAPs is fitted as before; one that sends only the brows' raises (no squeeze) leaves the brow
+region's blend undetermined, and the prior then picks a raise over a raise plus a frown that cancel.
 """
 
 from __future__ import annotations
@@ -16,7 +20,8 @@ import numpy as np
 from .base import Param, Problem, Solver, register
 
 
-def normal_equations(prob: Problem, ridge: float, smooth: float = 0.0, prev: np.ndarray | None = None):
+def normal_equations(prob: Problem, ridge: float, smooth: float = 0.0, prev: np.ndarray | None = None,
+                     sparsity: float = 0.0):
     """Q (R, K, K), c (R, K), e0 (R,) of the per-region energies (see the module docstring)."""
     A, t, rho = prob.A, prob.t, prob.rho
     RA = rho.T[:, :, None] * A[None]  # (R, M, K)
@@ -27,6 +32,11 @@ def normal_equations(prob: Problem, ridge: float, smooth: float = 0.0, prev: np.
     diag = np.arange(K)
     scale = max(float(Q[:, diag, diag].mean()), 1e-300)
     Q[:, diag, diag] += ridge * scale
+    if sparsity > 0:
+        # a prior toward few entries, as strong as the frame leaves the region open: sum(w) is linear for
+        # w >= 0, so it shifts c; relative to the region's own diagonal
+        lam = sparsity * prob.open_share
+        c -= 0.5 * lam[:, None] * Q[:, diag, diag].mean(axis=1, keepdims=True)
     if smooth > 0 and prev is not None:
         lt = smooth * scale
         Q[:, diag, diag] += lt

@@ -76,6 +76,9 @@ const controls = new OrbitControls(camera, canvas);
 controls.enableDamping = true;
 let needsRender = true;
 controls.addEventListener("change", () => { needsRender = true; });
+let framing = null; // [head points, box of everything] once the face is loaded (framedPoints)
+let userMoved = false; // the user has orbited or zoomed: a resize keeps their view
+controls.addEventListener("start", () => { userMoved = true; });
 let cameraFixed = false; // setCamera() was called: the camera is the caller's, resizing leaves it alone
 
 function resize() {
@@ -84,6 +87,7 @@ function resize() {
   if (!cameraFixed) {
     camera.aspect = w / h;
     camera.updateProjectionMatrix();
+    if (framing && !userMoved) frameCamera(); // a new aspect: fit the face again
   }
   needsRender = true;
 }
@@ -91,28 +95,44 @@ if (!fixedSize) window.addEventListener("resize", resize);
 resize();
 
 // Frame the vertices that follow the head fully (skin weight 1 on the head and eye joints), as fapstream's
-// renderer frames the head and not the neck and shoulders. Rest positions, straight from the attributes:
-// Box3.setFromObject would morph and skin every vertex through every target. Returns [head box, all box].
-function faceBoxes(mesh) {
-  const head = new THREE.Box3();
+// renderer frames the head and not the neck and shoulders, over every part: the file has one primitive,
+// with its own vertices, per face part, and the skull's top may be another part's (the built-in head's
+// hair). Rest positions, straight from the attributes: Box3.setFromObject would morph and skin every vertex
+// through every target. Returns [head points (flat x, y, z), box of everything].
+function framedPoints(meshes) {
+  const head = [];
   const all = new THREE.Box3();
-  const headJoints = new Set();
-  mesh.skeleton.bones.forEach((bone, j) => {
-    const name = boneNames.get(bone) || "";
-    if (name === "head" || name.startsWith("eye_")) headJoints.add(j);
-  });
-  const { position, skinIndex, skinWeight } = mesh.geometry.attributes;
   const p = new THREE.Vector3();
-  for (let v = 0; v < position.count; v++) {
-    p.fromBufferAttribute(position, v).applyMatrix4(mesh.matrixWorld);
-    all.expandByPoint(p);
-    let w = 0;
-    for (let c = 0; c < 4; c++) {
-      if (headJoints.has(skinIndex.getComponent(v, c))) w += skinWeight.getComponent(v, c);
+  for (const mesh of meshes) {
+    const { position, skinIndex, skinWeight } = mesh.geometry.attributes;
+    const headJoints = new Set();
+    if (mesh.isSkinnedMesh && skinIndex && skinWeight) {
+      mesh.skeleton.bones.forEach((bone, j) => {
+        const name = boneNames.get(bone) || "";
+        if (name === "head" || name.startsWith("eye_")) headJoints.add(j);
+      });
     }
-    if (w > 0.999) head.expandByPoint(p);
+    for (let v = 0; v < position.count; v++) {
+      p.fromBufferAttribute(position, v).applyMatrix4(mesh.matrixWorld);
+      all.expandByPoint(p);
+      let w = 0;
+      for (let c = 0; c < 4 && headJoints.size; c++) {
+        if (headJoints.has(skinIndex.getComponent(v, c))) w += skinWeight.getComponent(v, c);
+      }
+      if (w > 0.999) head.push(p.x, p.y, p.z);
+    }
   }
-  return [head.isEmpty() ? all : head, all];
+  if (head.length < 30) { // no head joints: frame everything
+    head.length = 0;
+    for (const mesh of meshes) {
+      const { position } = mesh.geometry.attributes;
+      for (let v = 0; v < position.count; v++) {
+        p.fromBufferAttribute(position, v).applyMatrix4(mesh.matrixWorld);
+        head.push(p.x, p.y, p.z);
+      }
+    }
+  }
+  return [head, all];
 }
 
 // GLTFLoader makes one three.js mesh per glTF primitive (one per face part: skin, lips, eyes ...), and
@@ -151,13 +171,25 @@ function mergeParts(parts) {
   return [mesh];
 }
 
-// Put the camera in front of the face (+z), far enough for the whole box to fit with some room.
-function frameCamera(box, everything) {
+// Put the camera in front of the face (+z) at the centre of the framed points' box, at the nearest distance
+// where every point fits the view with MARGIN room: fapstream's own framing (render/camera.py fit_distance,
+// render/settings.py CameraSettings.margin), so the page frames the face as the player does at this aspect.
+const MARGIN = 1.12;
+
+function frameCamera() {
+  const [points, everything] = framing;
+  const box = new THREE.Box3();
+  const p = new THREE.Vector3();
+  for (let i = 0; i < points.length; i += 3) box.expandByPoint(p.set(points[i], points[i + 1], points[i + 2]));
   const centre = box.getCenter(new THREE.Vector3());
-  const size = box.getSize(new THREE.Vector3());
-  const tanY = Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2) / 1.12;
+  const tanY = Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2) / MARGIN;
   const tanX = tanY * camera.aspect;
-  const distance = Math.max(size.x / 2 / tanX, size.y / 2 / tanY) + size.z / 2;
+  let distance = 1e-6;
+  for (let i = 0; i < points.length; i += 3) {
+    const need = Math.max(Math.abs(points[i] - centre.x) / tanX, Math.abs(points[i + 1] - centre.y) / tanY)
+      + (points[i + 2] - centre.z);
+    if (need > distance) distance = need;
+  }
   const radius = everything.getBoundingSphere(new THREE.Sphere()).radius;
   camera.position.set(centre.x, centre.y, centre.z + distance);
   camera.near = Math.max(distance * 0.01, distance - 3 * radius);
@@ -167,6 +199,7 @@ function frameCamera(box, everything) {
   controls.minDistance = distance * 0.2;
   controls.maxDistance = distance * 5;
   controls.update();
+  needsRender = true;
 }
 
 // An exact camera from Python: camera-to-world pose (16 numbers, row-major like numpy; the camera looks
@@ -217,10 +250,8 @@ async function loadFace() {
   }
   scene.add(gltf.scene);
   gltf.scene.updateMatrixWorld(true);
-  const skinned = parts.find((m) => m.isSkinnedMesh);
-  const whole = new THREE.Box3();
-  const [head, all] = skinned ? faceBoxes(skinned) : [whole.setFromObject(gltf.scene), whole];
-  frameCamera(head, all);
+  framing = framedPoints(parts);
+  frameCamera();
   glbLoaded = true;
   checkReady();
 }

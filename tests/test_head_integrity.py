@@ -1,0 +1,149 @@
+"""The built-in head holds together: brows on the skin, lids outside the eyeballs, lips and teeth apart, no
+triangle turned over or exploded — on every bank entry and every frame of every sample (issue 23)."""
+
+from __future__ import annotations
+
+import glob
+import os
+
+import numpy as np
+import pytest
+
+from fapstream.face.contact import meet_lips
+from fapstream.face.integrity import Integrity
+
+SAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "samples", "*.fap")))
+
+# limits in the head's units (cm)
+BROW_MM = 0.05  # brows leave the skin by at most 0.5 mm
+STRETCH = 3.0  # no edge grows or shrinks by more than 3x (edges under the median count as the median)
+
+
+@pytest.fixture(scope="module")
+def integrity(default_bank):
+    return Integrity(default_bank)
+
+
+def _check(report, where):
+    assert report.brow_offset <= BROW_MM, f"{where}: brows {report.brow_offset * 10:.2f} mm off the skin"
+    assert report.lid_intrusion <= 0.0, f"{where}: a lid {report.lid_intrusion * 10:.2f} mm inside an eyeball"
+    assert report.lip_crossing <= 0.0, f"{where}: FP 2.3 {report.lip_crossing * 10:.2f} mm above FP 2.2"
+    assert report.teeth_through <= 0.0, f"{where}: teeth {report.teeth_through * 10:.2f} mm through the lips"
+    assert report.stretch <= STRETCH, f"{where}: an edge stretched {report.stretch:.1f}x"
+    assert report.triangles_flipped == 0, f"{where}: {report.triangles_flipped} triangles turned over"
+
+
+# --- the checks find what they are for -------------------------------------------------------------------
+
+def test_neutral_and_a_turned_head_are_clean(integrity, default_bank):
+    r = integrity(default_bank.neutral)
+    assert r.triangles_flipped == 0
+    assert r.stretch == pytest.approx(1.0)
+    assert r.brow_offset == pytest.approx(0.0, abs=1e-9)
+    th = 0.7
+    R = np.array([[np.cos(th), 0, np.sin(th)], [0, 1, 0], [-np.sin(th), 0, np.cos(th)]])
+    turned = integrity(default_bank.neutral @ R.T)
+    assert turned.triangles_flipped == 0  # turning as a whole is no fold
+    assert turned.brow_offset == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_triangle_pushed_across_is_found(integrity, default_bank):
+    P = default_bank.neutral.copy()
+    t = int(np.flatnonzero(integrity._counted)[5000])
+    a, b, _ = default_bank.faces[t]
+    P[a] = P[b] + 1.2 * (P[b] - P[a])  # corner a moved across the opposite corner
+    assert integrity(P).triangles_flipped >= 1
+    assert integrity(P).stretch > 1.5
+
+
+def test_a_brow_lifted_off_is_found(integrity, default_bank):
+    P = default_bank.neutral.copy()
+    v = integrity._brow
+    f = default_bank.faces[integrity._brow_tris[:, 0]]  # each brow vertex's nearest outline triangle
+    n = np.cross(P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    P[v] += 0.1 * n  # 1 mm off the skin
+    assert integrity(P).brow_offset == pytest.approx(0.1, rel=0.2)
+
+
+def test_lid_in_eyeball_lips_crossed_and_teeth_through_are_found(integrity, default_bank):
+    b = default_bank
+    P = b.neutral.copy()
+    c, r, near = integrity._eyes["L"]
+    P[near[0]] = c + 0.8 * r * (P[near[0]] - c) / np.linalg.norm(P[near[0]] - c)
+    assert integrity(P).lid_intrusion == pytest.approx(0.2 * r, rel=1e-6)
+    P = b.neutral.copy()
+    P[b.fp_vertex[b.fp_index("2.3")], 1] += 0.1
+    assert integrity(P).lip_crossing > 0.05
+    P = b.neutral.copy()
+    P[integrity._teeth, 2] += 0.5  # the front teeth pushed forward into the lips
+    assert integrity(P).teeth_through > 0.0
+
+
+def test_crossing_lip_targets_meet():
+    ids = ("2.2", "2.3")
+    neutral = np.array([[0.0, 0.01, 0.0], [0.0, 0.0, 0.0]])
+    mask = np.ones((2, 3), bool)
+    disp = np.array([[0.0, -0.2, 0.0], [0.0, 0.3, 0.0]])  # the lower would end 0.49 above the upper
+    out = meet_lips(ids, neutral, disp, mask, margin=0.02)
+    y_up, y_lo = neutral[:, 1] + out[:, 1]
+    assert y_up - y_lo == pytest.approx(0.02)  # a deep crossing: touching, the whole margin apart
+    assert 0.5 * (y_up + y_lo) == pytest.approx(0.5 * (0.01 - 0.2 + 0.3))  # halfway
+    press = np.array([[0.0, -0.005, 0.0], [0.0, 0.004, 0.0]])  # lips pressed to 0.001 apart: allowed
+    assert meet_lips(ids, neutral, press, mask, margin=0.02) is press
+    light = np.array([[0.0, -0.011, 0.0], [0.0, 0.0, 0.0]])  # crossing by 0.001
+    y_up, y_lo = neutral[:, 1] + meet_lips(ids, neutral, light, mask, margin=0.02)[:, 1]
+    assert 0.0 <= y_up - y_lo < 0.001  # barely apart: continuous at contact
+    apart = np.array([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]])
+    assert meet_lips(ids, neutral, apart, mask) is apart  # an open mouth is left alone
+    mask[1, 1] = False
+    assert meet_lips(ids, neutral, disp, mask) is disp  # the lower lip's height is free: nothing to meet
+
+
+# --- the head ------------------------------------------------------------------------------------------------
+
+def test_every_bank_entry_holds_together(integrity, default_bank):
+    for k, label in enumerate(default_bank.labels):
+        _check(integrity(default_bank.positions(np.eye(default_bank.K)[k])), f"entry {label}")
+
+
+# known, open (issue 23): where blends close a lid by more than its whole opening (a wink and a blink at
+# 0.65 each, the residual step's signed corrections on top) a few canthus triangles turn over, and one lip
+# corner triangle at joy + surprise; strict, so a fix shows up as a failure here to be removed
+KNOWN_FOLDS = {"blink_turn.fap", "expressions.fap"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fap", [pytest.param(f, marks=pytest.mark.xfail(strict=True, reason="known folds, issue 23"))
+                                 if os.path.basename(f) in KNOWN_FOLDS else f for f in SAMPLES],
+                         ids=[os.path.basename(f) for f in SAMPLES])
+def test_every_sample_frame_holds_together(fap, integrity, default_bank):
+    from fapstream.api import _unchecked
+    from fapstream.mpeg4.motion import FapToMotion
+    from fapstream.pipeline.prepare import prepare
+    from fapstream.solvers.mesh import frame_positions
+
+    prep = prepare(fap, _unchecked(bank="default"), render=False)
+    solver = prep.solver
+    bank = solver.bank
+    conv = FapToMotion(bank.fp_ids, bank.fapu, masked=prep.options.masked, used=prep.info.faps_used)
+    solver.reset()
+    with prep.fap_frames() as frames:
+        for i, frame in enumerate(frames):
+            sol = solver.solve(conv(frame))
+            extra = solver.field(sol.coef) if sol.coef is not None else None
+            # no head turn (the checks are of the face's own shape); eye turns included
+            P = frame_positions(bank, sol.weights, None, sol.eyes, sol.thrust, extra, np.float64)
+            _check(integrity(P), f"{os.path.basename(fap)} frame {i}")
+
+
+def test_the_head_s_contact_rule_reaches_its_bank_and_the_bank_cache_key(default_bank, toyrig):
+    import dataclasses
+
+    from fapstream.bank.sources import rig_fingerprint
+
+    assert "lips" in default_bank.meta["rig_meta"]["contact"]
+    ruled = dataclasses.replace(toyrig, meta={**toyrig.meta, "contact": ["lips"]})
+    assert rig_fingerprint(ruled) != rig_fingerprint(toyrig)  # a cached bank of the rig before is not reused
+    moved = dataclasses.replace(toyrig, meta={**toyrig.meta, "source": "/elsewhere/neutral.obj"})
+    assert rig_fingerprint(moved) == rig_fingerprint(toyrig)  # the same files read from elsewhere
