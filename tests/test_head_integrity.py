@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from fapstream.face.contact import meet_lips
+from fapstream.face.contact import apply_contact, contact_pairs, meet
 from fapstream.face.integrity import Integrity
 
 SAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "samples", "*.fap")))
@@ -80,24 +80,41 @@ def test_lid_in_eyeball_lips_crossed_and_teeth_through_are_found(integrity, defa
     assert integrity(P).teeth_through > 0.0
 
 
-def test_crossing_lip_targets_meet():
-    ids = ("2.2", "2.3")
-    neutral = np.array([[0.0, 0.01, 0.0], [0.0, 0.0, 0.0]])
+def test_crossing_targets_meet():
+    neutral = np.array([[0.0, 0.01, 0.0], [0.0, 0.0, 0.0]])  # an upper and a lower part, touching at rest
     mask = np.ones((2, 3), bool)
     disp = np.array([[0.0, -0.2, 0.0], [0.0, 0.3, 0.0]])  # the lower would end 0.49 above the upper
-    out = meet_lips(ids, neutral, disp, mask, margin=0.02)
+    out = meet(0, 1, neutral, disp, mask, margin=0.02)
     y_up, y_lo = neutral[:, 1] + out[:, 1]
     assert y_up - y_lo == pytest.approx(0.02)  # a deep crossing: touching, the whole margin apart
     assert 0.5 * (y_up + y_lo) == pytest.approx(0.5 * (0.01 - 0.2 + 0.3))  # halfway
-    press = np.array([[0.0, -0.005, 0.0], [0.0, 0.004, 0.0]])  # lips pressed to 0.001 apart: allowed
-    assert meet_lips(ids, neutral, press, mask, margin=0.02) is press
+    press = np.array([[0.0, -0.005, 0.0], [0.0, 0.004, 0.0]])  # pressed to 0.001 apart: allowed
+    assert meet(0, 1, neutral, press, mask, margin=0.02) is press
     light = np.array([[0.0, -0.011, 0.0], [0.0, 0.0, 0.0]])  # crossing by 0.001
-    y_up, y_lo = neutral[:, 1] + meet_lips(ids, neutral, light, mask, margin=0.02)[:, 1]
+    y_up, y_lo = neutral[:, 1] + meet(0, 1, neutral, light, mask, margin=0.02)[:, 1]
     assert 0.0 <= y_up - y_lo < 0.001  # barely apart: continuous at contact
     apart = np.array([[0.0, 0.1, 0.0], [0.0, -0.1, 0.0]])
-    assert meet_lips(ids, neutral, apart, mask) is apart  # an open mouth is left alone
+    assert meet(0, 1, neutral, apart, mask) is apart  # an open mouth is left alone
     mask[1, 1] = False
-    assert meet_lips(ids, neutral, disp, mask) is disp  # the lower lip's height is free: nothing to meet
+    assert meet(0, 1, neutral, disp, mask) is disp  # the lower one's height is free: nothing to meet
+
+
+def test_contact_rules_by_name(default_bank):
+    fapu = default_bank.fapu.as_dict()
+    pairs = contact_pairs(["lips", "lids"], default_bank.fp_ids, fapu)
+    names = {(default_bank.fp_ids[u], default_bank.fp_ids[lo]) for u, lo, _ in pairs}
+    assert names == {("2.2", "2.3"), ("3.1", "3.3"), ("3.2", "3.4")}
+    assert contact_pairs([], default_bank.fp_ids, fapu) == []
+    with pytest.raises(ValueError, match="contact rule 'nose'"):
+        contact_pairs(["nose"], default_bank.fp_ids, fapu)
+    # a blink that closes the upper lid by the whole iris diameter while the lower lid rises: the lids meet
+    b = default_bank
+    disp = np.zeros((b.P, 3))
+    up, lo = b.fp_index("3.1"), b.fp_index("3.3")
+    opening = b.fp_neutral[up, 1] - b.fp_neutral[lo, 1]
+    disp[up, 1], disp[lo, 1] = -opening, 0.17
+    out = apply_contact(pairs, b.fp_neutral, disp, np.ones((b.P, 3), bool))
+    assert (b.fp_neutral[up, 1] + out[up, 1]) - (b.fp_neutral[lo, 1] + out[lo, 1]) >= 0.0
 
 
 # --- the head ------------------------------------------------------------------------------------------------
@@ -142,7 +159,7 @@ def test_the_head_s_contact_rule_reaches_its_bank_and_the_bank_cache_key(default
 
     from fapstream.bank.sources import rig_fingerprint
 
-    assert "lips" in default_bank.meta["rig_meta"]["contact"]
+    assert {"lips", "lids"} <= set(default_bank.meta["rig_meta"]["contact"])
     ruled = dataclasses.replace(toyrig, meta={**toyrig.meta, "contact": ["lips"]})
     assert rig_fingerprint(ruled) != rig_fingerprint(toyrig)  # a cached bank of the rig before is not reused
     moved = dataclasses.replace(toyrig, meta={**toyrig.meta, "source": "/elsewhere/neutral.obj"})

@@ -1,39 +1,66 @@
-"""Contact rules a frame's FP targets must obey on any face, whatever the stream asks.
+"""Contact rules a frame's FP targets must obey on a face whose parts touch, whatever the stream asks.
 
-A stream made on another face (or an exaggerated bilabial press) can ask for the inner lower lip's midpoint
-(FP 2.3) to end above the inner upper lip's (FP 2.2): on this face the lips would pass through each other.
-Lips meet instead: both targets move to touch, halfway between what was asked.
+A stream made on another face (an exaggerated bilabial press, a blink that closes the upper lid by the whole
+iris diameter while the lower lid rises too) can ask for the lower of two touching parts to end above the
+upper one: the inner lower lip's midpoint (FP 2.3) above the inner upper lip's (FP 2.2), a lower lid's
+middle (3.3, 3.4) above its upper lid's (3.1, 3.2). On this face they would pass through each other. They
+meet instead: both targets move to touch, halfway between what was asked.
+
+A rig names the rules its face obeys in its metadata (``contact``: ``lips``, ``lids``; the built-in head has
+both, ICT-FaceKit none: its inner-lip points cross in its own lip rolls).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-INNER_LIPS = ("2.2", "2.3")  # inner upper and inner lower lip midpoints (FDP)
-LIP_MARGIN = 0.03  # in MNS0: how far apart a deep crossing leaves the midpoints (0.6 mm on the head)
+# rule -> (upper FP, lower FP) pairs, and how far apart a deep crossing leaves them, in a FAPU of the face
+RULES = {
+    "lips": ((("2.2", "2.3"),), "MNS0", 0.03),  # 0.6 mm on the head
+    "lids": ((("3.1", "3.3"), ("3.2", "3.4")), "IRISD0", 0.03),  # 0.35 mm on the head
+}
 
 
-def meet_lips(fp_ids, fp_neutral: np.ndarray, disp: np.ndarray, mask: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """``disp`` (P, 3) with crossing inner-lip targets moved to meet (a copy when changed, else ``disp``):
-    where both midpoints' vertical targets are set and the lower would end above the upper, both go to touch
-    (up to ``margin`` apart) about the height halfway between the two asked heights."""
-    ids = list(fp_ids)
-    if not all(p in ids for p in INNER_LIPS):
+def meet(upper: int, lower: int, fp_neutral: np.ndarray, disp: np.ndarray, mask: np.ndarray,
+         margin: float = 0.0) -> np.ndarray:
+    """``disp`` (P, 3) with the vertical targets of FP rows ``upper`` and ``lower`` moved to meet when the lower
+    would end above the upper (a copy when changed, else ``disp``): both go to touch, up to ``margin`` (model
+    units) apart the deeper the crossing asked (so a blend landing near rather than on them still keeps them
+    apart; continuous at contact), about the height halfway between the two asked heights. Targets apart or just
+    touching, or one of them unset, are left alone."""
+    if not (mask[upper, 1] and mask[lower, 1]):
         return disp
-    up, lo = (ids.index(p) for p in INNER_LIPS)
-    if not (mask[up, 1] and mask[lo, 1]):
-        return disp
-    y_up = fp_neutral[up, 1] + disp[up, 1]
-    y_lo = fp_neutral[lo, 1] + disp[lo, 1]
+    y_up = fp_neutral[upper, 1] + disp[upper, 1]
+    y_lo = fp_neutral[lower, 1] + disp[lower, 1]
     asked = y_up - y_lo
     if asked >= 0.0:
-        return disp  # apart or just touching: lips may press as hard as the stream likes
-    # crossing: the lips touch instead, up to ``margin`` (model units) apart the deeper the crossing asked, so a
-    # blend landing near rather than on the targets still keeps them from crossing; continuous at contact
+        return disp
     deep = min(-asked / margin, 1.0) if margin > 0 else 0.0
     gap = margin * deep * deep * (3.0 - 2.0 * deep)
     out = disp.copy()
     mid = 0.5 * (y_up + y_lo)
-    out[up, 1] = mid + 0.5 * gap - fp_neutral[up, 1]
-    out[lo, 1] = mid - 0.5 * gap - fp_neutral[lo, 1]
+    out[upper, 1] = mid + 0.5 * gap - fp_neutral[upper, 1]
+    out[lower, 1] = mid - 0.5 * gap - fp_neutral[lower, 1]
     return out
+
+
+def contact_pairs(rules, fp_ids, fapu: dict) -> list[tuple[int, int, float]]:
+    """(upper row, lower row, margin) of every pair the named ``rules`` hold on a face with these FPs and FAPU
+    (model units); pairs whose FPs the face lacks are left out. An unknown rule name raises ValueError."""
+    index = {p: i for i, p in enumerate(fp_ids)}
+    out = []
+    for name in rules:
+        if name not in RULES:
+            raise ValueError(f"contact rule {name!r}: expected one of {', '.join(RULES)}")
+        pairs, unit, share = RULES[name]
+        for up, lo in pairs:
+            if up in index and lo in index:
+                out.append((index[up], index[lo], share * float(fapu[unit])))
+    return out
+
+
+def apply_contact(pairs, fp_neutral: np.ndarray, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``disp`` with every pair of :func:`contact_pairs` made to meet (see :func:`meet`)."""
+    for up, lo, margin in pairs:
+        disp = meet(up, lo, fp_neutral, disp, mask, margin)
+    return disp

@@ -101,9 +101,9 @@ def build_head_rig() -> Rig:
         "eye_radius": float(geometry.EYE_RADIUS),
         "lid_rim_radius": float(geometry.RIM_RADIUS),
         "jaw_hinge": [float(v) for v in geometry.JAW_HINGE],
-        # contact rules its solves obey (fapstream.face.contact): its lips close to touching at rest, so inner-lip
-        # targets that cross would pass them through each other
-        "contact": ["lips"],
+        # contact rules its solves obey (fapstream.face.contact): its lips touch at rest and its lids close to
+        # touching, so targets that cross would pass them through each other
+        "contact": ["lips", "lids"],
     }
     rig = Rig(
         name=RIG_NAME,

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..bank.bank import Bank
 from ..errors import ConfigError
-from ..face.contact import LIP_MARGIN, meet_lips
+from ..face.contact import apply_contact, contact_pairs
 from ..mpeg4.motion import FrameTargets, fap_components
 from ..util.checks import number
 from ..util.text import short_repr
@@ -225,10 +225,9 @@ class Solver(ABC):
         comps = fap_components(bank.fp_ids) & self.movable[:, None]
         member = bank.fp_regions if self.regions else np.ones((bank.P, 1))
         self._region_size = comps.sum(axis=1) @ member
-        # the face's contact rules (its rig says which: the built-in head's lips; ICT-FaceKit's inner-lip FPs
-        # cross in its own lip rolls, so it has none)
-        contact = bank.meta.get("rig_meta", {}).get("contact", ()) if isinstance(bank.meta, dict) else ()
-        self._lip_margin = LIP_MARGIN * bank.fapu.as_dict()["MNS0"] if "lips" in contact else None
+        # the face's contact rules, as its rig names them (fapstream.face.contact: the built-in head's lips and lids)
+        rules = bank.meta.get("rig_meta", {}).get("contact", ()) if isinstance(bank.meta, dict) else ()
+        self._contact = contact_pairs(rules, bank.fp_ids, bank.fapu.as_dict())
         mode = residual_mode(bank, residual, fields) if self.uses_regions else "off"
         self.residual_step = None
         if mode != "off":
@@ -254,11 +253,9 @@ class Solver(ABC):
             self.residual_step.reset()
 
     def problem(self, targets: FrameTargets, mask: np.ndarray) -> Problem:
-        """Flatten the constrained, fittable components of a frame (on a face with lip contact, inner-lip
-        targets that would cross meet)."""
-        disp = targets.disp
-        if self._lip_margin is not None:
-            disp = meet_lips(self.bank.fp_ids, self.bank.fp_neutral, disp, mask, self._lip_margin)
+        """Flatten the constrained, fittable components of a frame (on a face with contact rules, targets of
+        touching parts that would cross meet)."""
+        disp = apply_contact(self._contact, self.bank.fp_neutral, targets.disp, mask)
         return self.problem_from(disp, mask)
 
     def problem_from(self, disp: np.ndarray, mask: np.ndarray) -> Problem:
