@@ -22,6 +22,7 @@ size: 640x480                # WxH, multiples of 16
 camera: {}                   # {yaw, pitch, fov} degrees, distance in model units
 # background: (dark grey)    # "#rrggbb" or [r, g, b] in 0..1
 msaa: 0                      # 0 | 2 | 4 | 8
+shading: skin                # skin | fast | pbr
 gl: auto                     # auto | egl | osmesa
 crf: 18                      # 0..51
 preset: veryfast             # x264 preset

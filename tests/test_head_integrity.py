@@ -125,8 +125,9 @@ def test_every_bank_entry_holds_together(integrity, default_bank):
 
 
 # known, open (issue 23): where blends close a lid by more than its whole opening (a wink and a blink at
-# 0.65 each, the residual step's signed corrections on top) a few canthus triangles turn over, and one lip
-# corner triangle at joy + surprise; strict, so a fix shows up as a failure here to be removed
+# 0.65 each, the residual step's signed corrections on top) a few canthus triangles turn over, and one inside
+# the mouth at a lower lip corner where a smile meets parted lips (joy + surprise); strict, so a fix shows up
+# as a failure here to be removed
 KNOWN_FOLDS = {"blink_turn.fap", "expressions.fap"}
 
 

@@ -36,6 +36,7 @@ SAMPLES = {
     "camera": ("yaw=30,fov=20", {"yaw": 30, "fov": 20}),
     "background": ("#102030", "#102030"),
     "msaa": ("4", 4),
+    "shading": ("fast", "fast"),
     "gl": ("osmesa", "osmesa"),
     "crf": ("23", 23),
     "preset": ("fast", "fast"),
@@ -103,7 +104,7 @@ def test_check_offers_the_pixel_options_and_batch_the_machine_settings():
 
 def test_derived_sets():
     assert set(PIXEL_OPTIONS) == {"bank", "solver", "solver_options", "seed", "size", "fps", "frames", "camera",
-                                  "background", "msaa", "masked", "gl"}
+                                  "background", "msaa", "shading", "masked", "gl"}
     assert RESUME_IGNORES == ("workers",)
 
 

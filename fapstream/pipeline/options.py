@@ -28,7 +28,7 @@ from ..mpeg4.fapfile import FPS_RANGE
 from ..mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
 from ..render.ffmpeg import PRESETS as X264_PRESETS
 from ..render.gl import CHOICES as GL_CHOICES
-from ..render.settings import MSAA_CHOICES, SIZE_MULTIPLE
+from ..render.settings import MSAA_CHOICES, SHADINGS, SIZE_MULTIPLE
 from ..util.checks import number
 from ..util.text import short_repr
 
@@ -335,6 +335,10 @@ class PlayOptions:
                        help=f"antialiasing samples, {' | '.join(map(str, MSAA_CHOICES))} (quality vs speed; keep 0 "
                             "for goldens) [0]",
                        doc=" | ".join(map(str, MSAA_CHOICES)))
+    shading: str = option("skin", _choice(SHADINGS), group=PICTURE, pixels=True, text=str,
+                          help="the look: skin (wrapped diffuse, soft specular, baked occlusion), fast (the plain "
+                               "look of before), pbr (pyrender's own, slower) [skin]",
+                          doc=" | ".join(SHADINGS))
     gl: str = option("auto", _choice(GL_CHOICES), group=PICTURE, pixels=True, text=str, batch_flag=True,
                      help=f"OpenGL platform: {', '.join(GL_CHOICES)} [auto]", doc=" | ".join(GL_CHOICES))
     crf: int = option(18, _number(int, 0, 51), group=PICTURE, pixels=False, metavar="N",

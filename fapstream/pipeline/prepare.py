@@ -61,7 +61,7 @@ def render_settings(opts: PlayOptions) -> RenderSettings:
     if opts.background is not None:
         kw["background"] = tuple(opts.background)
     return RenderSettings(width=opts.size[0], height=opts.size[1], gl=opts.gl, msaa=opts.msaa,
-                          camera=CameraSettings(**opts.camera), **kw).check()
+                          shading=opts.shading, camera=CameraSettings(**opts.camera), **kw).check()
 
 
 def framing_vertices(bank: Bank) -> np.ndarray | None:
