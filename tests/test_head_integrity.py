@@ -165,3 +165,18 @@ def test_the_head_s_contact_rule_reaches_its_bank_and_the_bank_cache_key(default
     assert rig_fingerprint(ruled) != rig_fingerprint(toyrig)  # a cached bank of the rig before is not reused
     moved = dataclasses.replace(toyrig, meta={**toyrig.meta, "source": "/elsewhere/neutral.obj"})
     assert rig_fingerprint(moved) == rig_fingerprint(toyrig)  # the same files read from elsewhere
+
+
+def test_the_head_s_triangles_are_mirror_images(default_bank):
+    """Mirrored shape targets (AU12_R from AU12_L) deform both sides alike only if the mesh is mirrored too (the
+    lips and mouth were not: a mirrored smile folded the right corner only)."""
+    from scipy.spatial import cKDTree
+
+    V = default_bank.neutral
+    d, mirror = cKDTree(V).query(V * [-1.0, 1.0, 1.0])
+    assert d.max() < 1e-6  # every vertex has its mirror image
+    names = default_bank.part_names
+    faces = default_bank.faces[np.isin(default_bank.face_part, [names.index("lips"), names.index("mouth")])]
+    tris = {tuple(sorted(t)) for t in faces.tolist()}  # the lips and the mouth: what the face's targets shape most
+    mirrored = {tuple(sorted(mirror[t])) for t in faces.tolist()}
+    assert tris == mirrored

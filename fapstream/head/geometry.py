@@ -112,12 +112,19 @@ class MeshBuilder:
         self.F.append(faces)
         self.P.append(np.full(len(faces), PART_LIST.index(part), np.int16))
 
-    def strip(self, a: np.ndarray, b: np.ndarray, part: str | np.ndarray, closed: bool = True) -> np.ndarray:
-        """Join two rings of equal length (outer a, inner b) with a quad strip; returns its triangles."""
+    def strip(self, a: np.ndarray, b: np.ndarray, part: str | np.ndarray, closed: bool = True,
+              other_diagonal: np.ndarray | None = None) -> np.ndarray:
+        """Join two rings of equal length (outer a, inner b) with a quad strip; returns its triangles.
+        ``other_diagonal`` (per quad, bool) splits those quads along a[j]-b[k] instead of b[j]-a[k]: a ring
+        that runs round the midline gets mirror-image triangles on both sides when one side is flipped."""
         n = len(a)
         j = np.arange(n if closed else n - 1)
         k = (j + 1) % n
         f = np.concatenate([np.stack([a[j], b[j], a[k]], 1), np.stack([a[k], b[j], b[k]], 1)])
+        if other_diagonal is not None:
+            flip = np.asarray(other_diagonal, bool)[j]
+            alt = np.concatenate([np.stack([a[j], b[j], b[k]], 1), np.stack([a[j], b[k], a[k]], 1)])
+            f = np.where(np.concatenate([flip, flip])[:, None], alt, f)
         if isinstance(part, str):
             self.tri(f, part)
         else:  # one part per quad, given as (n,) part names
@@ -352,15 +359,18 @@ def build_mouth(mb: MeshBuilder) -> dict:
     rings["bag"] = [mb.add(p) for p in bag_pts]
     rings["throat"] = int(mb.add(throat)[0])
 
+    # the rings run round the midline: quads on the face's right take the other diagonal, so the triangles are
+    # the mirror image of the left's (a mirrored shape target then deforms both sides alike)
+    right = u[np.arange(N_MOUTH)] + u[(np.arange(N_MOUTH) + 1) % N_MOUTH] < 0
     seq = rings["skin"] + [rings["border"]]
     for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
-        mb.strip(a_, b_, "skin")
+        mb.strip(a_, b_, "skin", other_diagonal=right)
     seq = [rings["border"]] + rings["red"] + [rings["contact"]] + rings["inner"]
     for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
-        mb.strip(a_, b_, "lips")
+        mb.strip(a_, b_, "lips", other_diagonal=right)
     seq = [rings["inner"][-1]] + rings["bag"]
     for a_, b_ in zip(seq[:-1], seq[1:], strict=True):
-        mb.strip(a_, b_, "mouth")
+        mb.strip(a_, b_, "mouth", other_diagonal=right)
     mb.fan(rings["bag"][-1], rings["throat"], "mouth")
     return {"rings": rings, "u": u, "side": side, "psi": psi}
 
