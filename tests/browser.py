@@ -65,6 +65,29 @@ def browser_missing() -> str | None:
     return None
 
 
+VIEWER_THREE = ROOT / "fapstream" / "live" / "web" / "vendor" / "three" / "build" / "three.module.js"
+
+
+def skip_unless_live_viewer() -> None:
+    """Skip a test of the live viewer where aiohttp or a browser is absent; fail if its vendored three.js is."""
+    import pytest
+
+    pytest.importorskip("aiohttp")
+    missing = browser_missing()
+    if missing:
+        pytest.skip(missing)
+    assert VIEWER_THREE.is_file(), f"{VIEWER_THREE} is absent: run scripts/vendor_three.py"
+
+
+def canvas_pixels(page, canvas_id: str = "view") -> np.ndarray:
+    """A page's canvas backing store as (h, w, 3) uint8 RGB, after the next two animation frames."""
+    from PIL import Image
+
+    page.evaluate("new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))")
+    data_url = page.evaluate(f"document.getElementById({canvas_id!r}).toDataURL('image/png')")
+    return np.asarray(Image.open(io.BytesIO(base64.b64decode(data_url.split(",", 1)[1]))).convert("RGB"))
+
+
 class StaticServer:
     """Context manager: a quiet 127.0.0.1 HTTP server (ephemeral port, background thread) of only the given folders."""
 

@@ -6,21 +6,18 @@ passes it on to /bank.glb and /ws."""
 from __future__ import annotations
 
 import asyncio
-import base64
-import io
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from browser import browser_missing, get_browser, iou, silhouette
+from browser import canvas_pixels, get_browser, iou, silhouette, skip_unless_live_viewer
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = ROOT / "samples" / "blink_turn.fap"
-VENDOR = ROOT / "fapstream" / "live" / "web" / "vendor" / "three" / "build" / "three.module.js"
 SIZE = (320, 240)
 BG = (0.0, 1.0, 0.0)  # ?bg=00ff00: no part of the face is this green
 FPS = 25.0
@@ -32,11 +29,7 @@ PASSES = 2
 
 @pytest.fixture(autouse=True)
 def _needs_browser_and_aiohttp():
-    pytest.importorskip("aiohttp")
-    missing = browser_missing()
-    if missing:
-        pytest.skip(missing)
-    assert VENDOR.is_file(), f"{VENDOR} is absent: run scripts/vendor_three.py"
+    skip_unless_live_viewer()
 
 
 def _open_viewer(url: str, query: str, timeout: float = 45.0):
@@ -64,16 +57,6 @@ def _open_viewer(url: str, query: str, timeout: float = 45.0):
 
 def _console(log: list[str]) -> str:
     return ("\npage console:\n  " + "\n  ".join(log)) if log else "\n(page console empty)"
-
-
-def _canvas(page) -> np.ndarray:
-    """The page's canvas backing store as (h, w, 3) uint8, after the next two animation frames."""
-    from PIL import Image
-
-    page.evaluate("new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))")
-    data_url = page.evaluate("document.getElementById('view').toDataURL('image/png')")
-    png = base64.b64decode(data_url.split(",", 1)[1])
-    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
 
 
 class Pusher(threading.Thread):
@@ -192,7 +175,7 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
                     time.sleep(0.2)
                     assert page.evaluate("window.fapstream.frame") == paused, "a paused page drew a new frame"
                     assert pusher.latest["frame"] > paused + 2, "the stream should have gone on meanwhile"
-                    paused_img = _canvas(page)
+                    paused_img = canvas_pixels(page)
                     page.evaluate("document.getElementById('play').click()")  # play: jumps to the newest
                 time.sleep(0.02)
             pusher.join()
@@ -204,7 +187,7 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
             last = pusher.latest
             assert last["frame"] == pusher.last, last["frame"]
             page.wait_for_function(f"window.fapstream.frame === {last['frame']}", timeout=10_000)
-            last_img = _canvas(page)
+            last_img = canvas_pixels(page)
         finally:
             context.close()
         paused_msg = pusher.frames.get(paused)

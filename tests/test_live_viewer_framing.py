@@ -4,36 +4,21 @@ fapstream's renderer frames the same face at the same aspect; a resized window i
 
 from __future__ import annotations
 
-import base64
-import io
 from pathlib import Path
 
 import numpy as np
 import pytest
-from browser import browser_missing, get_browser, iou, silhouette
+from browser import canvas_pixels, get_browser, iou, silhouette, skip_unless_live_viewer
 
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parent.parent
-VENDOR = ROOT / "fapstream" / "live" / "web" / "vendor" / "three" / "build" / "three.module.js"
 BG = (0.0, 1.0, 0.0)  # ?bg=00ff00: no part of the face is this green
 
 
 @pytest.fixture(autouse=True)
 def _needs_browser_and_aiohttp():
-    pytest.importorskip("aiohttp")
-    missing = browser_missing()
-    if missing:
-        pytest.skip(missing)
-    assert VENDOR.is_file(), f"{VENDOR} is absent: run scripts/vendor_three.py"
-
-
-def _canvas(page) -> np.ndarray:
-    from PIL import Image
-
-    page.evaluate("new Promise((done) => requestAnimationFrame(() => requestAnimationFrame(done)))")
-    data_url = page.evaluate("document.getElementById('view').toDataURL('image/png')")
-    return np.asarray(Image.open(io.BytesIO(base64.b64decode(data_url.split(",", 1)[1]))).convert("RGB"))
+    skip_unless_live_viewer()
 
 
 def _player(bank, size) -> np.ndarray:
@@ -64,10 +49,10 @@ def test_the_viewer_frames_the_whole_head_like_the_player(bank_word):
             page.wait_for_function("window.fapstream && (window.fapstream.ready || window.fapstream.error)",
                                    timeout=60_000)
             assert page.evaluate("window.fapstream.error") is None
-            pages = {sizes[0]: _canvas(page)}
+            pages = {sizes[0]: canvas_pixels(page)}
             page.set_viewport_size({"width": sizes[1][0], "height": sizes[1][1]})
             page.wait_for_function(f"document.getElementById('view').width === {sizes[1][0]}", timeout=10_000)
-            pages[sizes[1]] = _canvas(page)
+            pages[sizes[1]] = canvas_pixels(page)
         finally:
             context.close()
     for size in sizes:

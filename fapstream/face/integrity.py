@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..util.geometry import vertex_normals
+from ..util.geometry import vertex_normals, vertex_parts
 
 BROW_PLANES = 4  # a brow vertex is measured against this many skin triangles along the brow's outline
 SLIVER = 0.1  # triangles smaller than this share of the median triangle are slivers
@@ -51,13 +51,6 @@ class Report:
         return dict(self.__dict__)
 
 
-def _vertex_parts(bank) -> np.ndarray:
-    vp = np.full(bank.V, -1, np.int64)
-    if bank.face_part is not None:
-        vp[np.asarray(bank.faces)[::-1].ravel()] = np.repeat(np.asarray(bank.face_part)[::-1], 3)
-    return vp
-
-
 class Integrity:
     """The checks of one bank (see the module docstring); call it with posed (V, 3) positions."""
 
@@ -68,7 +61,8 @@ class Integrity:
         self.faces = np.asarray(bank.faces, np.int64)
         scale = bank.fapu.as_dict()["ES0"] / 6.3  # the head's ES0 is 6.3 cm: its sizes are in cm
         names = tuple(bank.part_names)
-        vp = _vertex_parts(bank)
+        vp = vertex_parts(bank.faces, bank.face_part, bank.V) if bank.face_part is not None \
+            else np.full(bank.V, -1, np.int16)
         part = {n: np.flatnonzero(vp == names.index(n)) if n in names else np.zeros(0, np.int64) for n in names}
 
         self._n0 = self._tri_normals(N0)
@@ -80,7 +74,7 @@ class Integrity:
         self._ring_of_tri, self._neighbours = self._triangle_rings()
         q = N0[self._ring_of_tri]
         self._q0 = q - q.mean(axis=1, keepdims=True)  # (T, 6, 3) each triangle's ring about its centre
-        e = self._edges(N0)
+        e = self._edges()
         self._edge_pairs = e
         len0 = np.linalg.norm(N0[e[:, 0]] - N0[e[:, 1]], axis=1)
         # edges shorter than the median count as the median: a seam's sliver growing 50x is no explosion
@@ -172,7 +166,7 @@ class Integrity:
         turned = np.einsum("tij,tj->ti", R, self._n0[cand])
         return int(np.count_nonzero(np.einsum("ij,ij->i", n[cand], turned) < 0.0))
 
-    def _edges(self, P: np.ndarray) -> np.ndarray:
+    def _edges(self) -> np.ndarray:
         f = self.faces
         e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
         return np.unique(np.sort(e, axis=1), axis=0)

@@ -53,9 +53,9 @@ class Rig:
 
     def vertex_part(self) -> np.ndarray:
         """(V,) int16: part index of each vertex (from the first triangle using it; -1 if unused)."""
-        out = np.full(self.n_vertices, -1, np.int16)
-        out[self.faces[::-1].ravel()] = np.repeat(self.face_part[::-1], 3)
-        return out
+        from ..util.geometry import vertex_parts  # scipy with it, only when asked: a cached rig loads without
+
+        return vertex_parts(self.faces, self.face_part, self.n_vertices)
 
     def check(self) -> "Rig":
         """Validate shapes, indices and values; raise :class:`BankError` naming what is wrong."""

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..face.aus import ACTION_UNITS
-from ..util.geometry import vertex_normals
+from ..util.geometry import vertex_adjacency, vertex_normals
 from .geometry import JAW_HINGE, MOUTH_W, MOUTH_Y, MOUTH_Z, MX, N_EYE, N_MOUTH, PART_LIST, HeadGeometry
 from .sdf import skin_sdf
 
@@ -133,13 +133,8 @@ def _mesh_smooth(w: np.ndarray, F: np.ndarray, free: np.ndarray, iterations: int
     """(V,) field w averaged over mesh neighbours ``iterations`` times on the ``free`` vertices (the others
     hold): a weight the mesh samples across a steep ramp (the jaw's split beside the mouth corners, a few
     millimetres wide) would otherwise fold the triangles spanning it."""
-    from scipy.sparse import coo_matrix
-
-    n = len(w)
-    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    A = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])), shape=(n, n)).tocsr()
-    A.data[:] = 1.0  # each neighbour once, however many triangles share the edge
-    deg = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
+    A, deg = vertex_adjacency(F, len(w))
+    deg = np.maximum(deg, 1.0)
     out = w.copy()
     for _ in range(iterations):
         out = np.where(free, (A @ out) / deg, out)

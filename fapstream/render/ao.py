@@ -25,10 +25,9 @@ import logging
 import time
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..util.cache import cached, digest
-from ..util.geometry import VertexNormals
+from ..util.geometry import VertexNormals, vertex_adjacency
 
 log = logging.getLogger("fapstream.render")
 
@@ -102,11 +101,7 @@ def _smooth(values: np.ndarray, triangles: np.ndarray, n_vertices: int) -> np.nd
     """One step towards the mean of each vertex's neighbours along ``triangles``' edges."""
     if len(triangles) == 0:
         return values
-    a, b = np.concatenate([triangles[:, [0, 1, 2]].ravel(), triangles[:, [1, 2, 0]].ravel()]), \
-        np.concatenate([triangles[:, [1, 2, 0]].ravel(), triangles[:, [0, 1, 2]].ravel()])
-    adj = sp.csr_matrix((np.ones(len(a)), (a, b)), shape=(n_vertices, n_vertices))
-    adj.data[:] = 1.0  # repeated edges count once
-    deg = np.asarray(adj.sum(axis=1)).ravel()
+    adj, deg = vertex_adjacency(triangles, n_vertices)
     mean = np.where(deg > 0, (adj @ values) / np.maximum(deg, 1), values)
     return (1.0 - SMOOTHING) * values + SMOOTHING * mean
 

@@ -1,5 +1,6 @@
-"""Mesh geometry several layers need: smooth vertex normals (:class:`VertexNormals`, :func:`vertex_normals`) and
-the even-odd point-in-polygon test (:func:`points_in_polygon`).
+"""Mesh geometry several layers need: smooth vertex normals (:class:`VertexNormals`, :func:`vertex_normals`), the
+even-odd point-in-polygon test (:func:`points_in_polygon`), the vertices' neighbours (:func:`vertex_adjacency`) and
+each vertex's part (:func:`vertex_parts`).
 
 They live below the layers because the built-in head (normals for its muscle model, outlines for its skin),
 the importers (the lip outline) and the renderer (normals every frame) all use them, and none of those may
@@ -113,6 +114,24 @@ def vertex_normals(positions: np.ndarray, faces: np.ndarray, weighting: str = "a
     p = np.asarray(positions)
     dtype = np.float32 if p.dtype == np.float32 else np.float64
     return VertexNormals(faces, len(p), weighting, dtype=dtype)(p)
+
+
+def vertex_adjacency(faces: np.ndarray, n_vertices: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The (V, V) 0/1 matrix of vertices joined by a triangle edge (each edge once, both ways) and (V,) each
+    vertex's number of neighbours: ``(A @ values) / degree`` is the mean over a vertex's neighbours."""
+    f = np.asarray(faces, np.int64)
+    a = np.concatenate([f[:, [0, 1, 2]].ravel(), f[:, [1, 2, 0]].ravel()])
+    b = np.concatenate([f[:, [1, 2, 0]].ravel(), f[:, [0, 1, 2]].ravel()])
+    adj = sp.csr_matrix((np.ones(len(a)), (a, b)), shape=(n_vertices, n_vertices))
+    adj.data[:] = 1.0  # an edge two triangles share counts once
+    return adj, np.asarray(adj.sum(axis=1)).ravel()
+
+
+def vertex_parts(faces: np.ndarray, face_part: np.ndarray, n_vertices: int) -> np.ndarray:
+    """(V,) int16: the part of each vertex, from the first triangle using it (-1 where no triangle does)."""
+    out = np.full(n_vertices, -1, np.int16)
+    out[np.asarray(faces)[::-1].ravel()] = np.repeat(np.asarray(face_part)[::-1], 3)
+    return out
 
 
 def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
