@@ -9,7 +9,7 @@ import os
 import numpy as np
 import pytest
 
-from fapstream.face.contact import apply_contact, contact_pairs, meet
+from fapstream.face.contact import apply_contact, contact_pairs, hold, meet
 from fapstream.face.integrity import Integrity
 
 SAMPLES = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "samples", "*.fap")))
@@ -119,15 +119,43 @@ def test_contact_rules_by_name(default_bank):
 
 # --- the head ------------------------------------------------------------------------------------------------
 
+def test_a_blend_that_would_cross_the_lids_is_held_at_contact(default_bank):
+    b = default_bank
+    pairs = contact_pairs(["lids"], b.fp_ids, b.fapu.as_dict())
+    up, lo = b.fp_index("3.1"), b.fp_index("3.3")
+    w = np.zeros((1, b.K))
+    w[0, b.label_index("blink")] = w[0, b.label_index("wink_left")] = 0.62  # the best fit of an upper lid alone
+
+    def gap(weights):
+        d = np.einsum("rk,kp->p", weights, b.fp_disp[:, :, 1])
+        return (b.fp_neutral[up, 1] + d[up]) - (b.fp_neutral[lo, 1] + d[lo])
+
+    assert gap(w) < -0.2  # crossed by a fifth of the opening
+    held = hold(pairs, b.fp_neutral, b.fp_disp, None, w)
+    assert gap(held) == pytest.approx(0.0, abs=1e-9)  # touching
+    assert held[0, b.label_index("blink")] == pytest.approx(held[0, b.label_index("wink_left")])  # scaled alike
+    apart = 0.5 * w
+    assert hold(pairs, b.fp_neutral, b.fp_disp, None, apart) is apart  # an open eye is left alone
+
+
 def test_every_bank_entry_holds_together(integrity, default_bank):
     for k, label in enumerate(default_bank.labels):
         _check(integrity(default_bank.positions(np.eye(default_bank.K)[k])), f"entry {label}")
 
 
-# known, open (issue 23): where blends close a lid by more than its whole opening (a wink and a blink at
-# 0.65 each, the residual step's signed corrections on top) a few canthus triangles turn over, and one inside
-# the mouth at a lower lip corner where a smile meets parted lips (joy + surprise); strict, so a fix shows up
-# as a failure here to be removed
+@pytest.mark.slow
+def test_every_entry_holds_together_on_its_way(integrity, default_bank):
+    # a blend of straight lines between rotations: a lid closing 60-80 % of the way turned a triangle over at
+    # the inner canthus while the closed lid did not
+    for k, label in enumerate(default_bank.labels):
+        for a in (0.25, 0.5, 0.7, 0.85):
+            _check(integrity(default_bank.positions(a * np.eye(default_bank.K)[k])), f"entry {label} at {a}")
+
+
+# known, open (issue 23): where the residual step's signed corrections (fear and anger taken away) close a
+# half-closed lid further, one lash triangle at the inner canthus turns over, and two inside the mouth at the
+# lower lip corners where a full smile meets a jaw dropped 0.8 (joy + surprise); strict, so a fix shows up as a
+# failure here to be removed
 KNOWN_FOLDS = {"blink_turn.fap", "expressions.fap"}
 
 

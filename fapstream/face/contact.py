@@ -4,7 +4,10 @@ A stream made on another face (an exaggerated bilabial press, a blink that close
 iris diameter while the lower lid rises too) can ask for the lower of two touching parts to end above the
 upper one: the inner lower lip's midpoint (FP 2.3) above the inner upper lip's (FP 2.2), a lower lid's
 middle (3.3, 3.4) above its upper lid's (3.1, 3.2). On this face they would pass through each other. They
-meet instead: both targets move to touch, halfway between what was asked.
+meet instead: both targets move to touch, halfway between what was asked (:func:`apply_contact`). A blend
+can still cross them where its entries move the two FPs in other proportions than the stream (a blink closes
+the upper lid by 0.83 of the opening and raises the lower by the rest; a stream that drops the upper lid alone
+is best met by more than one blink): the blend is held at contact too (:func:`hold`).
 
 A rig names the rules its face obeys in its metadata (``contact``: ``lips``, ``lids``; the built-in head has
 both, ICT-FaceKit none: its inner-lip points cross in its own lip rolls).
@@ -64,3 +67,23 @@ def apply_contact(pairs, fp_neutral: np.ndarray, disp: np.ndarray, mask: np.ndar
     for up, lo, margin in pairs:
         disp = meet(up, lo, fp_neutral, disp, mask, margin)
     return disp
+
+
+def hold(pairs, fp_neutral: np.ndarray, fp_disp: np.ndarray, member: np.ndarray | None,
+         weights: np.ndarray) -> np.ndarray:
+    """``weights`` (R, K) with the blend held at contact: for every pair of :func:`contact_pairs` whose FPs the
+    blend would cross (the lower above the upper), the terms that close the pair (entry weight times the entry's
+    closing motion, in the regions the two FPs belong to) are scaled back until the FPs touch; a copy when
+    changed, else ``weights``. ``fp_disp`` is the bank's (K, P, 3) FP motion, ``member`` its (P, R) region
+    membership of each FP (None: one region)."""
+    out = weights
+    for up, lo, _ in pairs:
+        m = np.ones(out.shape[0]) if member is None else 0.5 * (member[up] + member[lo])
+        close = (fp_disp[:, up, 1] - fp_disp[:, lo, 1])[None, :] * m[:, None] * out  # (R, K) gap change per term
+        gap0 = fp_neutral[up, 1] - fp_neutral[lo, 1]
+        shut = np.where(out > 0.0, np.minimum(close, 0.0), 0.0)  # what the blend's own entries close
+        if gap0 + shut.sum() >= 0.0:
+            continue
+        scale = gap0 / -shut.sum()
+        out = np.where(shut < 0.0, out * scale, out)
+    return out

@@ -374,6 +374,9 @@ def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, up
     for k, ids in enumerate(e["lining"]):
         rings.append((ids, rims * _LID_LINING[k], rims * _LID_LINING[k]))
     wgt = np.zeros(n)
+    limit = np.full(n, np.inf)  # (n,) how far each closing skin ring vertex may turn (its cap, upper lid)
+    low_limit = np.full(n, -np.inf)  # (n,) ... and the lower lid's (negative: it turns up)
+    skin_ids = set(int(v) for ids in e["skin"] for v in ids)
     # where each rim goes: its angle about x after the turn, as a line over x for each lid
     sgn = 1 if side == "L" else -1
     rim = ctx.V[e["rim"]] - E
@@ -395,6 +398,12 @@ def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, up
         cap = np.where(c["up"], np.maximum(room_up, 0.0), np.maximum(room_lo, 0.0))
         closing = (np.sign(a) == np.where(c["up"], 1.0, -1.0)) & (c["up"] | c["lo"])
         ang[ids] = np.where(closing & (np.abs(a) > cap), np.sign(a) * cap, a)
+        if int(ids[0]) in skin_ids:
+            corner = ~(c["up"] | c["lo"])  # no turn of their own: they stay between the two lines
+            limit[ids] = np.where(c["up"] & closing, cap,
+                                  np.where(corner, np.maximum(np.interp(xs, *lines["lo"]) - th, 0.0) * 0
+                                           + np.maximum(th - np.interp(xs, *lines["lo"]), 0.0), limit[ids]))
+            low_limit[ids] = np.where(corner, -np.maximum(np.interp(xs, *lines["up"]) - th, 0.0), low_limit[ids])
         wgt[ids] = np.where(c["up"] | c["lo"], np.where(c["up"], wu, wl), 0.0)
     # across the corners the upper columns turn down and the lower ones up: smoothed over the lid skin and
     # lining (the rim and margin hold), the skin between them stretches instead of folding
@@ -402,6 +411,24 @@ def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, up
     for ids in list(e["skin"]) + list(e["lining"]):
         soft[ids] = True
     ang = _mesh_smooth(ang, ctx.geo.F, soft, iterations=6)
+    # ... and the smoothing does not carry a skin ring past its line either (beside the corners the rings run
+    # up and down, and a neighbour's larger turn would bring them across the other lid)
+    ang = np.clip(ang, low_limit, limit)
+    # a skin ring's corner vertex ends between its upper and lower neighbours, so that none passes another
+    corners = np.flatnonzero(~(c["up"] | c["lo"]))
+    for ids in e["skin"]:
+        rel = ctx.V[ids] - E
+        th = np.arctan2(rel[:, 1], rel[:, 2])
+        end = th - ang[ids]
+        for j in corners:
+            i, k = (j - 1) % len(ids), (j + 1) % len(ids)
+            if c["lo"][i]:
+                i, k = k, i
+            if end[i] >= th[i]:  # the upper lid's skin does not come down here: nothing can pass the corner
+                continue
+            end[i] = max(end[i], end[k])  # the upper neighbour no lower than the lower one
+            end[j] = np.clip(end[j], end[k], end[i])
+            ang[ids[[i, j]]] = th[[i, j]] - end[[i, j]]
     sel = ang != 0
     d = np.zeros_like(ctx.V)
     if sel.any():

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..bank.bank import Bank
 from ..errors import ConfigError
-from ..face.contact import apply_contact, contact_pairs
+from ..face.contact import apply_contact, contact_pairs, hold
 from ..mpeg4.motion import FrameTargets, fap_components
 from ..util.checks import number
 from ..util.text import short_repr
@@ -233,7 +233,8 @@ class Solver(ABC):
         if mode != "off":
             from .residual import Residual
 
-            self.residual_step = Residual(bank, layout, mode, residual_ridge, movable=self.movable)
+            self.residual_step = Residual(bank, layout, mode, residual_ridge, movable=self.movable,
+                                          hold=self.hold_contact)
         self.adds_field = self.residual_step is not None and self.residual_step.adds_field
         self.options: dict = {}  # the checked options it was made with (make_solver fills it in)
         self.reset()
@@ -286,12 +287,19 @@ class Solver(ABC):
             out = low
         else:
             low, disp, info = self._solve(prob)
-            out = low
+            out = self.hold_contact(low)
             if self.residual_step is not None:
-                out, coef = self.residual_step.apply(prob, low)
+                out, coef = self.residual_step.apply(prob, low)  # holds its own answer before its field
         self.prev = low  # the blend itself: temporal smoothing and warm starts stay within the bounds
         weights = out if w_hl is None else out + w_hl[None, :]
         return Solution(weights, disp, info, coef, targets.head, targets.eyes, targets.thrust)
+
+    def hold_contact(self, weights: np.ndarray) -> np.ndarray:
+        """(R, K) blend weights held where touching parts would cross (:func:`~fapstream.face.contact.hold`)."""
+        if not self._contact:
+            return weights
+        member = self.bank.fp_regions if self.regions else None
+        return hold(self._contact, self.bank.fp_neutral, self.bank.fp_disp, member, weights)
 
     def displacement(self, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(V, 3) displacement this solver adds for FP targets disp (P, 3) on mask (P, 3) (``adds_displacement``)."""

@@ -99,10 +99,12 @@ def soft_threshold(e: np.ndarray, th: np.ndarray) -> np.ndarray:
 class Residual:
     """The residual step of one solver, on its bank (view) and layout; ``mode`` is ``bank`` or ``full``."""
 
-    def __init__(self, bank, layout: str | None, mode: str, ridge: float, movable: np.ndarray | None = None):
+    def __init__(self, bank, layout: str | None, mode: str, ridge: float, movable: np.ndarray | None = None,
+                 hold=None):
         if mode not in MODES[1:]:
             raise ValueError(f"residual mode must be bank or full, got {mode!r}")
         self.bank, self.mode, self.ridge = bank, mode, float(ridge)
+        self.hold = hold  # (R, K) -> (R, K): the face's contact rules on a blend (None: none), before the field
         # FP components a FAP could move but the stream leaves unsaid: the correction keeps them where the blend is
         movable = np.ones(bank.P, bool) if movable is None else np.asarray(movable, bool)
         self.sayable = (fapu_steps(bank) > 0) & movable[:, None]  # (P, 3)
@@ -223,6 +225,8 @@ class Residual:
             observed = np.einsum("lr,lrkj,rj->rk", p, seen, d)  # the part of the change the FPs see
             w -= STEADY * (d - observed) * ~still[:, None]
         self.prev = w.copy()
+        if self.hold is not None:
+            w = self.hold(w)
         if Kinv is None:
             return w, None
         pred = np.einsum("mr,rm->m", blend, w @ A.T) if w.shape[0] > 1 else A @ w[0]
