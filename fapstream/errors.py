@@ -37,3 +37,22 @@ class RenderError(FapstreamError, RuntimeError):
 
 class MissingDependency(FapstreamError, ImportError):
     """An optional dependency a feature needs is not installed: the message names the pip command that adds it."""
+
+
+class CaptureError(FapstreamError, ValueError):
+    """A face capture (Live Link Face CSV, named ARKit weights in CSV or JSON) could not be read or written: names
+    the file, the line (and column or field), what was found and what was expected."""
+
+    def __init__(self, path: str | os.PathLike | None, line: int | None, found: str, expected: str,
+                 field: str | None = None):
+        self.path = None if path is None else os.fspath(path)
+        self.line = line
+        self.field = field
+        self.found = found
+        self.expected = expected
+        where = self.path or "<capture>"
+        if line is not None:
+            where = f"{where}:{line}"
+        if field is not None:
+            where = f"{where}: {field}"
+        super().__init__(f"{where}: expected {expected}, found {found}")

@@ -16,20 +16,21 @@ ALLOWED = {
     "mpeg4": {"errors", "util"},
     "face": {"errors", "util", "mpeg4"},
     "head": {"errors", "util", "mpeg4", "face"},
-    "importers": {"errors", "util", "mpeg4", "face"},
-    "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render"},
+    "arkit": {"errors", "util"},
+    "importers": {"errors", "util", "mpeg4", "face", "arkit"},
+    "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render", "arkit"},
     "solvers": {"errors", "util", "mpeg4", "face", "bank"},
     "render": {"errors", "util"},
-    "gltf": {"errors", "util", "mpeg4", "face", "bank", "render"},
+    "gltf": {"errors", "util", "mpeg4", "face", "bank", "render", "arkit"},
     "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solvers", "render",
-                 "gltf", "speech"},  # speech: pipeline/speech.py plays timed phones
+                 "gltf", "speech", "arkit"},  # speech: pipeline/speech.py plays timed phones
     "speech": {"errors", "util", "mpeg4"},
     "track": {"errors", "util"},
-    "live": {"errors", "util", "mpeg4", "face", "bank", "solvers", "gltf", "pipeline"},
+    "live": {"errors", "util", "mpeg4", "face", "bank", "solvers", "gltf", "pipeline", "arkit"},
     "api": {"errors", "util", "mpeg4", "bank", "solvers", "render", "pipeline"},
     "testing": {"errors", "util", "imagecmp", "pipeline", "render"},
     "pytest_plugin": {"testing"},
-    "cli": {"errors", "util", "mpeg4", "bank", "solvers", "render", "gltf", "pipeline", "live", "speech"},
+    "cli": {"errors", "util", "mpeg4", "bank", "solvers", "render", "gltf", "pipeline", "live", "speech", "arkit"},
     "__main__": {"cli"},
     "__init__": {"util"},  # util.lazy: the public names, loaded on first use
 }
