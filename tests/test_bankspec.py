@@ -36,6 +36,17 @@ FORMS = {
     "/abs/banks/x.npz": ("file", "/abs/banks/x.npz", None, None, "/abs/banks/x.npz"),
     "~/x@y.npz": ("file", "~/x@y.npz", None, None, "~/x@y.npz"),
     "dir:looks/like.npz": ("file", "dir:looks/like.npz", None, None, "dir:looks/like.npz"),  # as load_bank always did
+    # avatar files: a bare path is the rig, its recipes one entry per morph target
+    "avatar.glb": ("rig", None, "avatar.glb", "rig", "avatar.glb"),
+    "me/avatar.vrm@rig": ("rig", None, "me/avatar.vrm", "rig", "me/avatar.vrm"),
+    "~/x/Face.GLTF@": ("rig", None, "~/x/Face.GLTF", "rig", "~/x/Face.GLTF"),
+    "a.glb@default": ("rig", None, "a.glb", "default", "a.glb@default"),
+    "a.glb@mine.yaml": ("rig", None, "a.glb", "mine.yaml", "a.glb@mine.yaml"),
+    "/u@home/a.vrm": ("rig", None, "/u@home/a.vrm", "rig", "/u@home/a.vrm@rig"),  # '@' in the path
+    "/u@home/a.vrm@rig": ("rig", None, "/u@home/a.vrm", "rig", "/u@home/a.vrm@rig"),
+    "C:/faces/a.glb": ("rig", None, "C:/faces/a.glb", "rig", "C:/faces/a.glb"),
+    "ict:x.glb": ("rig", None, "ict:x.glb", "default", "ict:x.glb"),  # a kind's prefix wins over the suffix
+    "a.glb.npz": ("file", "a.glb.npz", None, None, "a.glb.npz"),
 }
 
 
@@ -69,17 +80,21 @@ def test_the_constructor_fills_default_recipes_and_checks_fields():
         BankSpec("yaml", path="x.yaml")
     with pytest.raises(ConfigError, match=r"bank file 'x\.bin': expected a path ending in \.npz"):
         BankSpec("file", path="x.bin")
-    with pytest.raises(ConfigError, match="bank rig 'ict:': expected default, ict, ict:PATH or dir:PATH"):
+    with pytest.raises(ConfigError, match=r"bank rig 'ict:': expected default, ict, ict:PATH, dir:PATH or an avatar "
+                                          r"file \(\.glb, \.gltf, \.vrm\)$"):
         BankSpec("rig", rig="ict:")
+    assert BankSpec("rig", rig="x.vrm").recipes == "rig"
 
 
 def test_default_recipes():
     assert default_recipes("dir:x") == "rig"
     assert default_recipes("default") == "default" == default_recipes("ict:x")
+    assert default_recipes("a.glb") == "rig" == default_recipes("/b/A.VRM") == default_recipes("c.gltf")
+    assert default_recipes("ict:a.glb") == "default"
 
 
 @pytest.mark.parametrize("bad", ["nosuchbank", "", "ict:", "dir:", "default:x", "mesh:foo", "x.npz@rig",
-                                 "ICT:/x", " default", "bank.NPZ", 3, None])
+                                 "ICT:/x", " default", "bank.NPZ", 3, None, ".glb", "dir/.vrm", "x.glb2", "x.obj"])
 def test_bad_specs_give_one_config_error_line(bad):
     with pytest.raises(ConfigError) as e:
         BankSpec.parse(bad)
@@ -88,6 +103,7 @@ def test_bad_specs_give_one_config_error_line(bad):
     assert msg.startswith(f"bank {bad!r}: expected a .npz bank file, default")
     assert "ict:PATH" in msg
     assert "dir:PATH" in msg
+    assert msg.endswith("or an avatar file (.glb, .gltf, .vrm)[@rig]")
 
 
 def test_resolved_against_a_base_folder(tmp_path):
@@ -106,6 +122,9 @@ def test_resolved_against_a_base_folder(tmp_path):
     assert r("dir:face@default") == f"dir:{os.path.join(base, 'face')}@default"
     assert r("dir:face@sub/r.yaml") == f"dir:{os.path.join(base, 'face')}@{os.path.join(base, 'sub', 'r.yaml')}"
     assert r("dir:/abs/face@/abs/r.yaml") == "dir:/abs/face@/abs/r.yaml"
+    assert r("me.glb") == os.path.join(base, "me.glb")  # an avatar stays a bare path
+    assert r("~/me.vrm@r.yaml") == f"{os.path.join(HOME, 'me.vrm')}@{os.path.join(base, 'r.yaml')}"
+    assert r("/abs/me.gltf") == "/abs/me.gltf"
     spec = BankSpec.parse("dir:face@r.yaml").resolved(base)
     assert spec.resolved("/elsewhere") == spec  # already absolute: idempotent
     assert spec.rig == f"dir:{os.path.join(base, 'face')}"
@@ -124,6 +143,7 @@ def test_files():
     assert BankSpec.parse("ict:/ict@rig").files() == [] == BankSpec.parse("dir:/face").files()
     assert BankSpec.parse("dir:/face@/r/x.yaml").files() == ["/r/x.yaml"]
     assert BankSpec.parse("dir:face@r.yaml").resolved("/b").files() == ["/b/r.yaml"]
+    assert BankSpec.parse("me.glb").files() == []  # a built bank is keyed by the rig's content, like ict: and dir:
 
 
 # ----- loading ------------------------------------------------------------------------------------------
@@ -164,12 +184,30 @@ def test_load_bank_errors_are_unchanged(tmp_path):
 
 
 def test_load_rig_uses_rig_sources(monkeypatch):
-    assert set(RIG_SOURCES) == {"default", "ict", "dir"}
+    assert set(RIG_SOURCES) == {"default", "ict", "dir", "avatar"}
     seen = []
     monkeypatch.setitem(RIG_SOURCES, "ict", lambda path: seen.append(path) or "a rig")
     assert load_rig("ict:/some/where") == "a rig"
     assert seen == ["/some/where"]
     assert load_rig(f"dir:{TINY}").name == "tinyrig"
-    for bad in ("ict:", "dir:", "nosuch", "default:x", ""):
-        with pytest.raises(ConfigError, match=rf"^rig {bad!r}: expected default, ict, ict:PATH or dir:PATH$"):
+    for bad in ("ict:", "dir:", "nosuch", "default:x", "", "x.npz", ".glb"):
+        with pytest.raises(ConfigError, match=rf"^rig {bad!r}: expected default, ict, ict:PATH, dir:PATH or an avatar "
+                                              r"file \(\.glb, \.gltf, \.vrm\)$"):
             load_rig(bad)
+    monkeypatch.setitem(RIG_SOURCES, "avatar", lambda path: seen.append(path) or "an avatar")
+    assert load_rig("some/where/Me.VRM") == "an avatar"
+    assert load_rig("/u@home/a.glb") == "an avatar"
+    assert seen[1:] == ["some/where/Me.VRM", "/u@home/a.glb"]
+
+
+def test_an_avatar_file_is_a_rig_and_its_bank_needs_fps(tmp_path, monkeypatch):
+    from avatars import write_cube
+
+    monkeypatch.setenv("FAPSTREAM_CACHE", str(tmp_path / "cache"))
+    cube = write_cube(tmp_path / "cube.glb")
+    rig = load_rig(str(cube))
+    assert set(rig.targets) == {"grow", "lift"} and rig.units == "m"
+    with pytest.raises(BankError, match="cannot measure FAPU"):
+        load_bank(str(cube))
+    with pytest.raises(BankError, match=r"nothere\.vrm: no such avatar file"):
+        load_rig(str(tmp_path / "nothere.vrm"))

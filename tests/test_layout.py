@@ -18,7 +18,7 @@ ALLOWED = {
     "head": {"errors", "util", "mpeg4", "face"},
     "arkit": {"errors", "util"},
     "importers": {"errors", "util", "mpeg4", "face", "arkit"},
-    "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render", "arkit"},
+    "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render", "arkit", "track"},
     "solvers": {"errors", "util", "mpeg4", "face", "bank"},
     "render": {"errors", "util"},
     "gltf": {"errors", "util", "mpeg4", "face", "bank", "render", "arkit"},

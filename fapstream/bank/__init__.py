@@ -5,6 +5,7 @@ previews (:mod:`.summary`, :mod:`.preview`), and the FAP encoder that turns mesh
 stream (:mod:`.encode`).
 
 May import: :mod:`fapstream.errors`, :mod:`fapstream.util`, :mod:`fapstream.mpeg4`, :mod:`fapstream.face`,
-:mod:`fapstream.head` and :mod:`fapstream.importers` (as rig sources), and :mod:`fapstream.render` (previews
-only).
+:mod:`fapstream.head` and :mod:`fapstream.importers` (as rig sources), :mod:`fapstream.arkit` (ARKit-named
+entries), and :mod:`fapstream.render` and :mod:`fapstream.track` (previews, and the landmark model that checks an
+avatar's FPs).
 """

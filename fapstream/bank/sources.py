@@ -1,12 +1,13 @@
 """Where rigs and banks come from, by name: the words ``--rig`` and ``--bank`` take.
 
 Rigs: ``default`` (the built-in head), ``ict`` (ICT-FaceKit, the copy shipped in the package), ``ict:PATH``
-(other ICT-FaceKit files), ``dir:PATH`` (a folder of meshes with one topology and an FP map).
+(other ICT-FaceKit files), ``dir:PATH`` (a folder of meshes with one topology and an FP map), and an avatar
+file: a path ending in ``.glb``, ``.gltf`` or ``.vrm`` (any case; :mod:`fapstream.importers.avatar`).
 
 Banks: a bank file ``PATH.npz``, or a rig word optionally followed by ``@RECIPES``: ``default``
 (the built-in head with the default key-expression recipes), ``default@rig`` (one entry per action
-unit), ``ict`` / ``ict@rig`` / ``ict:PATH`` / ``ict:PATH@rig``, ``dir:PATH`` (its meshes as entries) or
-``dir:PATH@FILE.yaml``.
+unit), ``ict`` / ``ict@rig`` / ``ict:PATH`` / ``ict:PATH@rig``, ``dir:PATH`` (its meshes as entries),
+``dir:PATH@FILE.yaml``, or ``AVATAR.glb`` (one entry per morph target, as ``AVATAR.glb@rig``).
 :class:`BankSpec` parses such a value once; built banks are cached on disk, keyed by their inputs.
 """
 
@@ -20,15 +21,16 @@ from typing import Callable
 
 from ..errors import BankError, ConfigError
 from ..face.rig import Rig
+from ..importers.avatar import AVATAR_SUFFIXES
 from ..util.cache import cached, digest
 from .bank import FORMAT_VERSION, Bank, build_bank
 from .recipes import BUILTIN, RIG, load_recipes
 
 BANK_CACHE_KIND = "bank"  # cache files are bank-KEY.npz (see fapstream.util.cache.cached)
 BANK_FILE_SUFFIX = ".npz"
-_RIG_EXPECTED = "expected default, ict, ict:PATH or dir:PATH"
-_BANK_EXPECTED = ("expected a .npz bank file, default, default@rig, ict[@rig], ict:PATH[@rig] "
-                  "or dir:PATH[@RECIPES.yaml]")
+_RIG_EXPECTED = "expected default, ict, ict:PATH, dir:PATH or an avatar file (.glb, .gltf, .vrm)"
+_BANK_EXPECTED = ("expected a .npz bank file, default, default@rig, ict[@rig], ict:PATH[@rig], "
+                  "dir:PATH[@RECIPES.yaml] or an avatar file (.glb, .gltf, .vrm)[@rig]")
 
 
 def _default_rig(path: str = "") -> Rig:
@@ -52,24 +54,42 @@ def _dir_rig(path: str) -> Rig:
     return load_mesh_dir(path)
 
 
-# the kind of a rig word (the text before ':', or a word alone) -> its loader, given the text after ':'
-RIG_SOURCES: dict[str, Callable[[str], Rig]] = {"default": _default_rig, "ict": _ict_rig, "dir": _dir_rig}
+def _avatar_rig(path: str) -> Rig:
+    """A glTF or VRM avatar file at ``path``."""
+    from ..importers.avatar import load_avatar_rig
+
+    return load_avatar_rig(path)
+
+
+# the kind of a rig word (the text before ':', or a word alone) -> its loader, given the text after ':' (for an
+# avatar: the whole word, a path)
+RIG_SOURCES: dict[str, Callable[[str], Rig]] = {"default": _default_rig, "ict": _ict_rig, "dir": _dir_rig,
+                                                "avatar": _avatar_rig}
 WORDS = ("default", "ict")  # rig words that stand alone: the faces shipped in the package
+PATH_KINDS = ("avatar",)  # kinds written as a bare path (by its suffix), never as KIND:PATH
+
+
+def is_avatar_path(word: str) -> bool:
+    """Whether a rig word is an avatar file's path: it ends in .glb, .gltf or .vrm (any case) after a name."""
+    return isinstance(word, str) and os.path.splitext(word)[1].lower() in AVATAR_SUFFIXES \
+        and bool(os.path.basename(os.path.splitext(word)[0]))
 
 
 def _split_rig(word: str) -> tuple[str, str] | None:
-    """``(kind, path)`` of a rig word (``("default", "")``, ``("ict", "")``, ``("ict", PATH)``, ...), or None if it
-    is not one."""
+    """``(kind, path)`` of a rig word (``("default", "")``, ``("ict", "")``, ``("ict", PATH)``,
+    ``("avatar", PATH)``, ...), or None if it is not one."""
     if word in WORDS:
         return word, ""
     kind, sep, path = word.partition(":")
-    if sep and path and kind in RIG_SOURCES and kind != "default":
+    if sep and path and kind in RIG_SOURCES and kind != "default" and kind not in PATH_KINDS:
         return kind, path
+    if is_avatar_path(word):
+        return "avatar", word
     return None
 
 
 def load_rig(spec: str) -> Rig:
-    """A rig by its word: ``default``, ``ict``, ``ict:PATH`` or ``dir:PATH``."""
+    """A rig by its word: ``default``, ``ict``, ``ict:PATH``, ``dir:PATH`` or an avatar file's path."""
     split = _split_rig(spec) if isinstance(spec, str) else None
     if split is None:
         raise ConfigError(f"rig {spec!r}: {_RIG_EXPECTED}")
@@ -78,8 +98,9 @@ def load_rig(spec: str) -> Rig:
 
 
 def default_recipes(rig: str) -> str:
-    """The recipes a rig word gets when none are named: the rig's own shapes for ``dir:``, else ``default``."""
-    return RIG if rig.startswith("dir:") else "default"
+    """The recipes a rig word gets when none are named: the rig's own shapes for ``dir:`` and avatar files (one entry
+    per morph target), else ``default``."""
+    return RIG if rig.startswith("dir:") or _split_rig(rig) == ("avatar", rig) else "default"
 
 
 def _is_recipes_file(recipes: str | None) -> bool:
@@ -101,7 +122,7 @@ class BankSpec:
 
     kind: str  # "file" or "rig"
     path: str | None = None  # the bank file (kind "file")
-    rig: str | None = None  # "default", "ict:PATH" or "dir:PATH" (kind "rig")
+    rig: str | None = None  # "default", "ict:PATH", "dir:PATH" or an avatar path (kind "rig")
     recipes: str | None = None  # "default", "rig" or a recipes YAML path (kind "rig"; None -> the rig's default)
 
     def __post_init__(self):
@@ -135,18 +156,19 @@ class BankSpec:
             rig, recipes = "default", text[len("default@"):]
         else:  # the last '@' splits, so a rig path may hold '@' when the recipes are written out
             rig, sep, recipes = text.rpartition("@")
-            if not sep:
+            if not sep or (is_avatar_path(text) and _split_rig(rig) is None):  # an avatar path holding '@'
                 rig, recipes = text, ""
         if _split_rig(rig) is None:
             raise ConfigError(f"bank {text!r}: {_BANK_EXPECTED}")
         return cls("rig", rig=rig, recipes=recipes or None)
 
     def resolved(self, base: str) -> "BankSpec":
-        """Paths (bank file, ict:/dir: rig, recipes YAML) made absolute relative to the folder ``base``, ~ expanded."""
+        """Paths (bank file, ict:/dir: rig, avatar file, recipes YAML) made absolute relative to the folder ``base``,
+        ~ expanded."""
         if self.kind == "file":
             return BankSpec("file", path=_resolve(self.path, base))
         kind, path = _split_rig(self.rig)
-        rig = self.rig if not path else f"{kind}:{_resolve(path, base)}"
+        rig = self.rig if not path else _resolve(path, base) if kind in PATH_KINDS else f"{kind}:{_resolve(path, base)}"
         recipes = _resolve(self.recipes, base) if _is_recipes_file(self.recipes) else self.recipes
         return BankSpec("rig", rig=rig, recipes=recipes)
 
