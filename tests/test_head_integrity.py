@@ -136,6 +136,18 @@ def test_a_blend_that_would_cross_the_lids_is_held_at_contact(default_bank):
     assert held[0, b.label_index("blink")] == pytest.approx(held[0, b.label_index("wink_left")])  # scaled alike
     apart = 0.5 * w
     assert hold(pairs, b.fp_neutral, b.fp_disp, None, apart) is apart  # an open eye is left alone
+    # signed corrections on a held blend (the residual step's): those that would close the lid further are
+    # scaled back to what the blend leaves open, those that open it stay
+    base = np.zeros((1, b.K))
+    base[0, b.label_index("blink")] = 0.9
+    corr = base.copy()
+    corr[0, b.label_index("surprise_high")] -= 0.6  # taking away a lid raise closes the lid
+    out = hold(pairs, b.fp_neutral, b.fp_disp, None, corr, base)
+    assert gap(corr) < 0.0 <= gap(out) + 1e-9
+    assert out[0, b.label_index("blink")] == base[0, b.label_index("blink")]  # the blend itself is kept
+    opening = base.copy()
+    opening[0, b.label_index("surprise_high")] += 0.3
+    assert hold(pairs, b.fp_neutral, b.fp_disp, None, opening, base) is opening
 
 
 def test_every_bank_entry_holds_together(integrity, default_bank):
@@ -152,17 +164,8 @@ def test_every_entry_holds_together_on_its_way(integrity, default_bank):
             _check(integrity(default_bank.positions(a * np.eye(default_bank.K)[k])), f"entry {label} at {a}")
 
 
-# known, open (issue 23): where the residual step's signed corrections (fear and anger taken away) close a
-# half-closed lid further, one lash triangle at the inner canthus turns over, and two inside the mouth at the
-# lower lip corners where a full smile meets a jaw dropped 0.8 (joy + surprise); strict, so a fix shows up as a
-# failure here to be removed
-KNOWN_FOLDS = {"blink_turn.fap", "expressions.fap"}
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("fap", [pytest.param(f, marks=pytest.mark.xfail(strict=True, reason="known folds, issue 23"))
-                                 if os.path.basename(f) in KNOWN_FOLDS else f for f in SAMPLES],
-                         ids=[os.path.basename(f) for f in SAMPLES])
+@pytest.mark.parametrize("fap", SAMPLES, ids=[os.path.basename(f) for f in SAMPLES])
 def test_every_sample_frame_holds_together(fap, integrity, default_bank):
     from fapstream.api import _unchecked
     from fapstream.mpeg4.motion import FapToMotion

@@ -70,20 +70,27 @@ def apply_contact(pairs, fp_neutral: np.ndarray, disp: np.ndarray, mask: np.ndar
 
 
 def hold(pairs, fp_neutral: np.ndarray, fp_disp: np.ndarray, member: np.ndarray | None,
-         weights: np.ndarray) -> np.ndarray:
-    """``weights`` (R, K) with the blend held at contact: for every pair of :func:`contact_pairs` whose FPs the
-    blend would cross (the lower above the upper), the terms that close the pair (entry weight times the entry's
-    closing motion, in the regions the two FPs belong to) are scaled back until the FPs touch; a copy when
-    changed, else ``weights``. ``fp_disp`` is the bank's (K, P, 3) FP motion, ``member`` its (P, R) region
+         weights: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+    """``weights`` (R, K) with the blend held at contact, for every pair of :func:`contact_pairs`: the entries
+    that close the pair (positive weight times a closing motion of its FPs, in the regions the two FPs belong
+    to) are scaled back until together they close no more than the pair's opening at rest. With ``base`` (a
+    blend already held), ``weights`` is ``base`` plus signed corrections (the residual step's): the corrections'
+    closing terms, of either sign, are scaled back until they close no more than ``base`` leaves open. A copy
+    when changed, else ``weights``. ``fp_disp`` is the bank's (K, P, 3) FP motion, ``member`` its (P, R) region
     membership of each FP (None: one region)."""
     out = weights
     for up, lo, _ in pairs:
         m = np.ones(out.shape[0]) if member is None else 0.5 * (member[up] + member[lo])
-        close = (fp_disp[:, up, 1] - fp_disp[:, lo, 1])[None, :] * m[:, None] * out  # (R, K) gap change per term
+        motion = (fp_disp[:, up, 1] - fp_disp[:, lo, 1])[None, :] * m[:, None]  # (R, K) gap change per unit
         gap0 = fp_neutral[up, 1] - fp_neutral[lo, 1]
-        shut = np.where(out > 0.0, np.minimum(close, 0.0), 0.0)  # what the blend's own entries close
-        if gap0 + shut.sum() >= 0.0:
+        if base is None:
+            terms, room = out, gap0
+            shut = np.where(terms > 0.0, np.minimum(motion * terms, 0.0), 0.0)
+        else:
+            terms, room = out - base, max(gap0 + float((motion * base).sum()), 0.0)
+            shut = np.minimum(motion * terms, 0.0)
+        if room + shut.sum() >= 0.0:
             continue
-        scale = gap0 / -shut.sum()
-        out = np.where(shut < 0.0, out * scale, out)
+        terms = np.where(shut < 0.0, terms * (room / -shut.sum()), terms)
+        out = terms if base is None else base + terms
     return out

@@ -99,6 +99,9 @@ def mouth_fields(geo: HeadGeometry, V: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return t, side, sin_psi
 
 
+INNER_SPLIT = -0.6  # how much wider the jaw's split is per ring unit behind the lip contact
+
+
 def _jaw_weight(V: np.ndarray, t: np.ndarray, sin_psi: np.ndarray, geo: HeadGeometry) -> tuple[np.ndarray, np.ndarray]:
     """Jaw weight (V,) and lower-lip weight (V,)."""
     x, y, z = V[:, 0], V[:, 1], V[:, 2]
@@ -112,7 +115,10 @@ def _jaw_weight(V: np.ndarray, t: np.ndarray, sin_psi: np.ndarray, geo: HeadGeom
     w_pos = w_pos * np.where(y < y_jl, _smoothstep(1.0 - (y_jl - y) / 4.5), 1.0)
     w_pos = w_pos * _smoothstep((z + 1.5) / 3.0)
     # on the lips and in the mouth bag the split follows the lip contact, meeting at the corners
-    w_psi = 0.5 - 0.5 * np.tanh(sin_psi / 0.45)  # wide: the opening tapers to the corners like a lens
+    # wide: the opening tapers to the corners like a lens; wider still behind the lip contact, where the rings
+    # bunch at the corners and a sharp split turns their small triangles over as the jaw drops
+    soft = 0.45 * (1.0 + INNER_SPLIT * np.clip(np.nan_to_num(t, nan=0.0) - 1.0, 0.0, 1.0))
+    w_psi = 0.5 - 0.5 * np.tanh(sin_psi / soft)
     inm = ~np.isnan(t)
     w = w_pos.copy()
     lip = inm & (t >= 0)
@@ -404,7 +410,7 @@ def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, up
                                   np.where(corner, np.maximum(np.interp(xs, *lines["lo"]) - th, 0.0) * 0
                                            + np.maximum(th - np.interp(xs, *lines["lo"]), 0.0), limit[ids]))
             low_limit[ids] = np.where(corner, -np.maximum(np.interp(xs, *lines["up"]) - th, 0.0), low_limit[ids])
-        wgt[ids] = np.where(c["up"] | c["lo"], np.where(c["up"], wu, wl), 0.0)
+        wgt[ids] = np.where(c["up"] | c["lo"], np.where(c["up"], wu, wl), 0.5 * (wu + wl))  # corners may turn
     # across the corners the upper columns turn down and the lower ones up: smoothed over the lid skin and
     # lining (the rim and margin hold), the skin between them stretches instead of folding
     soft = np.zeros(n, bool)
@@ -414,9 +420,10 @@ def lids(ctx: FaceContext, side: str, upper: float = 0.0, lower: float = 0.0, up
     # ... and the smoothing does not carry a skin ring past its line either (beside the corners the rings run
     # up and down, and a neighbour's larger turn would bring them across the other lid)
     ang = np.clip(ang, low_limit, limit)
-    # a skin ring's corner vertex ends between its upper and lower neighbours, so that none passes another
+    # a ring's corner vertex ends between its upper and lower neighbours, so that none passes another (the
+    # rim and margin too: where the lower lid's line dips below the corner, the closed upper lid goes there)
     corners = np.flatnonzero(~(c["up"] | c["lo"]))
-    for ids in e["skin"]:
+    for ids in [e["rim"], e["margin"], *e["skin"]]:
         rel = ctx.V[ids] - E
         th = np.arctan2(rel[:, 1], rel[:, 2])
         end = th - ang[ids]
@@ -702,7 +709,7 @@ def _au34(c):  # cheek puff
 
 
 def _au43(c):  # eyes closed: the upper lid slides down to meet the lower lid
-    return lids(c, "L", upper=0.7, lower=0.3, swell=0.04)
+    return lids(c, "L", upper=0.7, lower=0.3, swell=0.06)
 
 
 _BUILDERS = {

@@ -287,19 +287,21 @@ class Solver(ABC):
             out = low
         else:
             low, disp, info = self._solve(prob)
-            out = self.hold_contact(low)
+            low = self.hold_contact(low)
+            out = low
             if self.residual_step is not None:
-                out, coef = self.residual_step.apply(prob, low)  # holds its own answer before its field
+                out, coef = self.residual_step.apply(prob, low)  # holds its corrections before its field
         self.prev = low  # the blend itself: temporal smoothing and warm starts stay within the bounds
         weights = out if w_hl is None else out + w_hl[None, :]
         return Solution(weights, disp, info, coef, targets.head, targets.eyes, targets.thrust)
 
-    def hold_contact(self, weights: np.ndarray) -> np.ndarray:
-        """(R, K) blend weights held where touching parts would cross (:func:`~fapstream.face.contact.hold`)."""
+    def hold_contact(self, weights: np.ndarray, base: np.ndarray | None = None) -> np.ndarray:
+        """(R, K) blend weights (or ``base`` plus corrections) held where touching parts would cross
+        (:func:`~fapstream.face.contact.hold`)."""
         if not self._contact:
             return weights
         member = self.bank.fp_regions if self.regions else None
-        return hold(self._contact, self.bank.fp_neutral, self.bank.fp_disp, member, weights)
+        return hold(self._contact, self.bank.fp_neutral, self.bank.fp_disp, member, weights, base)
 
     def displacement(self, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """(V, 3) displacement this solver adds for FP targets disp (P, 3) on mask (P, 3) (``adds_displacement``)."""

@@ -104,7 +104,7 @@ class Residual:
         if mode not in MODES[1:]:
             raise ValueError(f"residual mode must be bank or full, got {mode!r}")
         self.bank, self.mode, self.ridge = bank, mode, float(ridge)
-        self.hold = hold  # (R, K) -> (R, K): the face's contact rules on a blend (None: none), before the field
+        self.hold = hold  # (weights, base) -> weights: the face's contact rules on the corrections (None: none)
         # FP components a FAP could move but the stream leaves unsaid: the correction keeps them where the blend is
         movable = np.ones(bank.P, bool) if movable is None else np.asarray(movable, bool)
         self.sayable = (fapu_steps(bank) > 0) & movable[:, None]  # (P, 3)
@@ -226,7 +226,7 @@ class Residual:
             w -= STEADY * (d - observed) * ~still[:, None]
         self.prev = w.copy()
         if self.hold is not None:
-            w = self.hold(w)
+            w = self.hold(w, low)
         if Kinv is None:
             return w, None
         pred = np.einsum("mr,rm->m", blend, w @ A.T) if w.shape[0] > 1 else A @ w[0]
