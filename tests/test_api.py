@@ -135,7 +135,7 @@ def test_solver_positions_include_the_pose():
     from fapstream.mpeg4.fapfile import FapFrame
     from fapstream.mpeg4.motion import FapToMotion
     from fapstream.solvers.base import make_solver
-    from fapstream.solvers.mesh import frame_positions
+    from fapstream.bank.posed import frame_positions
 
     bank = fapstream.load_bank("default")
     solver = make_solver("nnls", bank)

@@ -170,7 +170,7 @@ def test_every_sample_frame_holds_together(fap, integrity, default_bank):
     from fapstream.api import _unchecked
     from fapstream.mpeg4.motion import FapToMotion
     from fapstream.pipeline.prepare import prepare
-    from fapstream.solvers.mesh import frame_positions
+    from fapstream.bank.posed import frame_positions
 
     prep = prepare(fap, _unchecked(bank="default"), render=False)
     solver = prep.solver

@@ -23,7 +23,7 @@ from fapstream.live.server import ServeConfig  # noqa: E402
 from fapstream.mpeg4 import FrameFeed, read_fap  # noqa: E402
 from fapstream.pipeline.options import PlayOptions  # noqa: E402
 from fapstream.pipeline.play import play  # noqa: E402
-from fapstream.solvers.mesh import frame_positions  # noqa: E402
+from fapstream.bank.posed import frame_positions  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"

@@ -125,7 +125,7 @@ def _set_camera(page, cam) -> None:
 
 def _mesh(bank, frame: dict) -> np.ndarray:
     """The (V, 3) mesh of a frame message, as the player builds it."""
-    from fapstream.solvers.mesh import frame_positions
+    from fapstream.bank.posed import frame_positions
 
     return frame_positions(bank, np.asarray(frame["weights"]), np.asarray(frame["head"]), np.asarray(frame["eyes"]),
                            np.asarray(frame["thrust"]))

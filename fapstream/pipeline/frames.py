@@ -28,7 +28,7 @@ from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import FAPS
 from ..mpeg4.motion import THRUST_FAPS, FapToMotion, FrameTargets
 from ..solvers.base import Solver, make_solver
-from ..solvers.mesh import frame_positions
+from ..bank.posed import frame_positions
 from ..util.atomic import process_alive
 
 log = logging.getLogger(__name__)

@@ -9,21 +9,25 @@ inputs) and writes the solved frames (:meth:`Output.write`). Rendered outputs (t
 :data:`fapstream.render.writers.KINDS`: ``.mp4`` and the other video containers, ``.gif``, ``.png`` — one frame,
 or a contact sheet of a clip — and ``%04d.png`` sequences) share one handler over
 :func:`fapstream.render.render_clip`, checked by :func:`fapstream.render.writers.check_target`; exporters
-that write no pixels (an animated ``.glb``) register their own.
+that write no pixels (an animated ``.glb``; ARKit-52 weights, ``.csv`` and ``.json``) register their own.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from typing import Callable
 
 import numpy as np
 
+from ..bank.arkit import CAPTURE_SUFFIXES
 from ..errors import ConfigError
 from ..gltf import GLTF_SUFFIXES
 from ..render.writers import SUFFIXES, audio_needs_video, check_target, output_kind, unknown_kind
 from ..util.atomic import check_writable_folder
 from ..util.paths import Numbered
+
+log = logging.getLogger(__name__)
 
 
 class Output:
@@ -184,6 +188,102 @@ class GltfOutput(Output):
         return 0
 
 
+class ArkitOutput(Output):
+    """ARKit-52 weights per frame: Live Link Face CSV (``.csv``: its 63 columns, timecodes in its style from the
+    play's frame times) or named weights in JSON (``.json``), with the head and eye angles of FAPs 48-50 and 23-26
+    (:mod:`fapstream.bank.arkit`). On an ARKit-named bank the weights are the solved entries' (one weight per
+    entry, as whole-entry glTF targets take them: :meth:`~fapstream.gltf.targets.TargetLayout.weights`); a bank
+    that names no ARKit shapes gets them from a fitted mapping: the same stream solved again on
+    :data:`~fapstream.bank.arkit.FITTED_BANK` with the default solver (said in a log line)."""
+
+    name = "arkit"
+    phase = "write"
+    carries_field = False  # weights only: the residual step stays in the bank's span
+
+    def check(self, path: str, n_frames: int, prepared) -> None:
+        """The folder, and options that need pixels."""
+        super().check(path, n_frames, prepared)
+        o = prepared.options
+        if o.audio is not None:
+            raise audio_needs_video(path)
+        if o.weights_only:
+            raise ConfigError(f"output {path}: the weights_only option makes a .glb or .gltf animation; ARKit weights "
+                              "hold no mesh already")
+
+    def check_prepared(self, path: str, prepared) -> None:
+        """An ARKit-named bank solved one weight per entry, or the fitted mapping's bank and solver."""
+        from ..bank.arkit import is_arkit
+
+        solver = prepared.solver
+        if not is_arkit(solver.bank):
+            self._fitted_solver(prepared)
+            return
+        if solver.adds_displacement or solver.adds_field:
+            raise ConfigError(f"output {path}: the {solver.name} solver adds a displacement field per frame, which "
+                              "ARKit weights cannot carry; choose a bank solver (ga, ga-paper, nnls) and residual=auto "
+                              "or residual=bank")
+        if solver.R > 1:
+            raise ConfigError(f"output {path}: ARKit weights are one per shape, but the solver blends {solver.R} face "
+                              "regions; solve the whole face (regions=off, the default on a rig bank)")
+
+    @staticmethod
+    def _fitted_solver(prepared):
+        from ..bank.arkit import FITTED_BANK
+        from ..bank.sources import load_bank
+        from ..solvers.base import make_solver
+        from .options import PlayOptions
+
+        o = prepared.options
+        return make_solver(PlayOptions().solver, load_bank(FITTED_BANK), seed=o.seed, fields=False)
+
+    def write(self, prepared, source, path: str, progress: Callable[[int], None] | None = None) -> int:
+        """Collect the solved frames (or solve the fitted mapping) and write the weights atomically."""
+        from ..arkit import write_livelink_csv, write_weights_json
+        from ..bank.arkit import FITTED_BANK, is_arkit, missing_shapes, solved_capture
+        from ..gltf.targets import WHOLE, target_layout
+
+        n = len(source)
+        bank = prepared.solver.bank
+        if is_arkit(bank):
+            recs = np.stack([source.record(i) for i in range(n)])
+            how = f"bank {bank.name}"
+        else:
+            solver = self._fitted_solver(prepared)
+            recs = self._solve(prepared, solver)
+            how = (f"a fitted mapping: bank {bank.name} names no ARKit shapes, so the stream is solved again on "
+                   f"{FITTED_BANK} (solver {solver.name})")
+            bank = solver.bank
+        layout = target_layout(bank, WHOLE)
+        weights = np.zeros((n, bank.K), np.float32)
+        weights[:, layout.entry] = layout.weights(recs["weights"])
+        missing = missing_shapes(bank)
+        if not is_arkit(prepared.solver.bank) or missing:
+            log.warning("%s: ARKit weights from %s%s", path, how,
+                        f"; no entry for {', '.join(missing)} (written as 0)" if missing else "")
+        capture = solved_capture(bank, weights, recs["head"], recs["eyes"], prepared.fps, prepared.start)
+        (write_weights_json if os.path.splitext(path)[1].lower() == ".json" else write_livelink_csv)(path, capture)
+        if progress is not None:
+            progress(n)
+        return 0
+
+    @staticmethod
+    def _solve(prepared, solver) -> np.ndarray:
+        """The output range's records solved on the fitted mapping's bank (head and eye angles included)."""
+        from ..util.atomic import temporary_run_folder
+        from .frames import new_stream, solve_into
+
+        o = prepared.options
+        with temporary_run_folder("arkit") as tmp:
+            stream = new_stream(solver.bank, os.path.join(tmp, "bank.npz"), solver, prepared.n,
+                                os.path.join(tmp, "records.bin"))
+            with prepared.fap_frames() as frames:
+                solve_into(stream, solver.bank, solver, frames, masked=o.masked, used=prepared.info.faps_used)
+            rec = stream.records("r")
+            out = np.array(rec)
+            del rec
+        return out
+
+
 def buffer_path(path: str) -> str | None:
     """The side buffer a glTF asset at ``path`` writes: ``NAME.bin`` beside a ``.gltf`` (None for a ``.glb``), as
     :func:`fapstream.gltf.writer.write_gltf` names it."""
@@ -204,6 +304,7 @@ def register(suffixes: tuple[str, ...], handler: Output) -> Output:
 register(tuple(s for s, kind in SUFFIXES.items() if kind != "png"), RenderedOutput())
 register(tuple(s for s, kind in SUFFIXES.items() if kind == "png"), PngOutput())
 register(GLTF_SUFFIXES, GltfOutput())
+register(CAPTURE_SUFFIXES, ArkitOutput())
 
 
 def output_for(path: str | os.PathLike) -> Output:

@@ -327,8 +327,8 @@ class Solver(ABC):
 
     def positions(self, sol: Solution, dtype=np.float64) -> np.ndarray:
         """(V, 3) vertex positions of a solution: the blend, any displacement or residual field, and the frame's
-        head and eye pose (:func:`~fapstream.solvers.mesh.frame_positions`, as players and exports build it)."""
-        from .mesh import frame_positions
+        head and eye pose (:func:`~fapstream.bank.posed.frame_positions`, as players and exports build it)."""
+        from ..bank.posed import frame_positions
 
         extra = None
         if sol.disp is not None:

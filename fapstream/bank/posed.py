@@ -1,14 +1,14 @@
 """One solved frame as a mesh: the bank blend, a solver's extra displacement, eye thrust, then the eye and
 head rotations. Everything that turns a solution into vertex positions (a player's render source, glTF
-checks, :meth:`~fapstream.solvers.base.Solver.positions`, the Python API) goes through :func:`frame_positions`,
-so an exported mesh, a rendered frame and ``fapstream.solvers`` see the same numbers."""
+checks, :meth:`~fapstream.solvers.base.Solver.positions`, the Python API, a capture's meshes) goes through
+:func:`frame_positions`, so an exported mesh, a rendered frame and ``fapstream.solvers`` see the same numbers."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..bank.bank import Bank
 from ..face.pose import apply_pose
+from .bank import Bank
 
 
 def frame_positions(bank: Bank, weights: np.ndarray, head: np.ndarray | None = None, eyes: np.ndarray | None = None,
