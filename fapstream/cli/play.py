@@ -17,7 +17,8 @@ def play_parser() -> argparse.ArgumentParser:
                     "(a genetic algorithm by default) and rendered offscreen. The output format follows the "
                     "extension: .mp4, .gif, .png (one frame) or a pattern such as frames/f_%04d.png.")
     p.add_argument("file", help=".fap file to play")
-    p.add_argument("-o", "--output", help="video or image to write (.mp4, .gif, .png, or a %%04d.png pattern)")
+    p.add_argument("-o", "--output", help="what to write: video or image (.mp4, .gif, .png, a %%04d.png pattern), an "
+                   "animated glTF (.glb, .gltf) or ARKit-52 weights (.csv Live Link Face, .json)")
     p.add_argument("--config", metavar="FILE.yaml", help="play options from YAML (keys mirror these flags; "
                    "flags override the file)")
     from ..pipeline.options import add_flags
