@@ -132,10 +132,10 @@ def test_solve_streams_and_follows_the_options():
 
 def test_solver_positions_include_the_pose():
     """Solver.positions and the player's frame mesh are one function: a head turn turns the solver's mesh too."""
+    from fapstream.bank.posed import frame_positions
     from fapstream.mpeg4.fapfile import FapFrame
     from fapstream.mpeg4.motion import FapToMotion
     from fapstream.solvers.base import make_solver
-    from fapstream.bank.posed import frame_positions
 
     bank = fapstream.load_bank("default")
     solver = make_solver("nnls", bank)

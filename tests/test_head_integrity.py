@@ -168,9 +168,9 @@ def test_every_entry_holds_together_on_its_way(integrity, default_bank):
 @pytest.mark.parametrize("fap", SAMPLES, ids=[os.path.basename(f) for f in SAMPLES])
 def test_every_sample_frame_holds_together(fap, integrity, default_bank):
     from fapstream.api import _unchecked
+    from fapstream.bank.posed import frame_positions
     from fapstream.mpeg4.motion import FapToMotion
     from fapstream.pipeline.prepare import prepare
-    from fapstream.bank.posed import frame_positions
 
     prep = prepare(fap, _unchecked(bank="default"), render=False)
     solver = prep.solver

@@ -17,13 +17,13 @@ aiohttp = pytest.importorskip("aiohttp")
 
 from live_server import running_server  # noqa: E402
 
+from fapstream.bank.posed import frame_positions  # noqa: E402
 from fapstream.bank.sources import load_bank  # noqa: E402
 from fapstream.errors import ConfigError, FapFormatError  # noqa: E402
 from fapstream.live.server import ServeConfig  # noqa: E402
 from fapstream.mpeg4 import FrameFeed, read_fap  # noqa: E402
 from fapstream.pipeline.options import PlayOptions  # noqa: E402
 from fapstream.pipeline.play import play  # noqa: E402
-from fapstream.bank.posed import frame_positions  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = ROOT / "samples"

@@ -23,12 +23,12 @@ from typing import Callable, Iterable
 import numpy as np
 
 from ..bank.bank import Bank
+from ..bank.posed import frame_positions
 from ..errors import FapstreamError
 from ..mpeg4.fapfile import FapFrame
 from ..mpeg4.faps import FAPS
 from ..mpeg4.motion import THRUST_FAPS, FapToMotion, FrameTargets
 from ..solvers.base import Solver, make_solver
-from ..bank.posed import frame_positions
 from ..util.atomic import process_alive
 
 log = logging.getLogger(__name__)
