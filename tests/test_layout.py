@@ -21,7 +21,7 @@ ALLOWED = {
     "bank": {"errors", "util", "mpeg4", "face", "head", "importers", "render", "arkit", "track"},
     "solvers": {"errors", "util", "mpeg4", "face", "bank"},
     "render": {"errors", "util"},
-    "gltf": {"errors", "util", "mpeg4", "face", "bank", "render", "arkit"},
+    "gltf": {"errors", "util", "mpeg4", "face", "bank", "render", "arkit", "importers"},  # importers: an avatar's file
     "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solvers", "render",
                  "gltf", "speech", "arkit"},  # speech: pipeline/speech.py plays timed phones
     "speech": {"errors", "util", "mpeg4"},

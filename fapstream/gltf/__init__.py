@@ -7,10 +7,13 @@
 - :mod:`.writer`: the asset itself (pygltflib for the structure, a packed float32 buffer with sparse
   targets), written atomically as ``.glb`` or ``.gltf`` + ``.bin``;
 - :mod:`.rebuild`: frame i's mesh computed from a written file alone (morphs, then skinning), for tests
-  and for anyone checking what an engine will show.
+  and for anyone checking what an engine will show;
+- :mod:`.avatar`: a clip on a bank built from a glTF/VRM avatar, written as that avatar file plus the animation
+  of its own morph targets and head and eye bones.
 
 May import: :mod:`fapstream.errors`, :mod:`fapstream.util`, :mod:`fapstream.mpeg4`, :mod:`fapstream.face`,
-:mod:`fapstream.bank`, :mod:`fapstream.render` (materials and vertex normals only, no GL).
+:mod:`fapstream.bank`, :mod:`fapstream.render` (materials and vertex normals only, no GL), :mod:`fapstream.arkit`,
+:mod:`fapstream.importers` (the avatar reader, to read an avatar file again).
 """
 
 __all__ = ["GLTF_SUFFIXES"]

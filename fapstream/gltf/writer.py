@@ -336,14 +336,19 @@ def write_gltf(path: str | os.PathLike, bank: Bank, animation: Animation | None 
 
     A ``.gltf`` and its ``.bin`` are one output: both are written to temporaries, then both replaced, so a
     failed write leaves an existing pair exactly as it was. The buffer's URI is the ``.bin``'s name,
-    percent-encoded (a name with spaces, ``#`` or ``%`` is a valid relative URI)."""
+    percent-encoded (a name with spaces, ``#`` or ``%`` is a valid relative URI). A clip on a bank built from an
+    avatar file is that file plus the animation (:mod:`.avatar`)."""
     from pygltflib import Buffer
+
+    from .avatar import avatar_meta, write_avatar_clip
 
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in GLTF_SUFFIXES:
         raise ConfigError(f"output {path}: a glTF asset ends in {' or '.join(GLTF_SUFFIXES)}")
     check_writable_folder(path)
+    if animation is not None and avatar_meta(bank) is not None:
+        return write_avatar_clip(path, bank, animation, kw.get("weights_only", False), kw.get("extras"))
     args = {"layout": SPLIT, "weights_only": False, "extras": None, "materials": None, "cull_back_faces": True, **kw}
     g, packer = _build(bank, animation, **args)
     if ext == ".glb":
