@@ -29,7 +29,7 @@ from fapstream.errors import ConfigError
 from fapstream.face.pose import head_angles
 from fapstream.gltf.writer import Animation, write_gltf
 from fapstream.importers.avatar import GltfDocument, load_avatar_rig
-from fapstream.mpeg4.fapfile import FapFrame, write_fap
+from fapstream.mpeg4.fapfile import FapFrame, read_fap, write_fap
 from fapstream.pipeline.options import PlayOptions
 from fapstream.pipeline.play import play
 
@@ -591,3 +591,21 @@ def test_a_bank_export_of_an_avatar_bank_is_still_the_bank(cases, tmp_path):
     case = cases["glb"]
     write_gltf(tmp_path / "bank.glb", case.bank)  # no clip: the bank as morph targets and joints, as for any bank
     assert GltfDocument(tmp_path / "bank.glb").doc["meshes"][0]["name"] == "face"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", ["glb", "vrm0"])
+def test_meshes_exported_in_the_files_world_encode_back_to_the_played_turn(cases, tmp_path, turn_fap, fmt):
+    # a VRM 0.x avatar faces -z: its exported meshes are turned 180 degrees from the bank's axes, and the encoder
+    # must turn them back (else it reads a half turn of the head)
+    from fapstream.bank.encode import encode_file
+
+    case = cases[fmt]
+    clip = played(case, turn_fap, tmp_path / "turn.glb")
+    back = tmp_path / "back.fap"
+    encode_file(str(clip.with_suffix(".npz")), case.bank, str(back))
+    asked, got = read_fap(turn_fap).frames, read_fap(back).frames
+    assert len(got) == len(asked)
+    for a, g in zip(asked, got, strict=True):
+        for n in (48, 49, 50):
+            assert abs(g.values[n - 1] - a.values[n - 1]) <= 60, f"frame {a.number} FAP {n}"  # 0.6 mrad

@@ -73,7 +73,8 @@ class FapEncoder:
 
 
 def encode_file(meshes: str, bank: Bank | str, output: str, fps: float | None = None, rotations: bool = True) -> int:
-    """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``) as a FAP 2.1 file.
+    """Encode a mesh sequence (.npz with ``positions`` F x V x 3, optional ``fps``, and ``rig_to_file`` where the
+    meshes lie in an avatar file's world, as an avatar bank's export writes them) as a FAP 2.1 file.
 
     ``bank`` is a Bank or a bank spec (loaded here, after the output is known to be neither the meshes nor the
     bank's file). The archive is checked before anything is read (:mod:`fapstream.util.npzio`) and streamed a
@@ -111,13 +112,23 @@ def encode_file(meshes: str, bank: Bank | str, output: str, fps: float | None = 
         elif fps is not None and not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
             raise FapstreamError(f"fps: expected a frame rate in {FPS_RANGE[0]:g}..{FPS_RANGE[1]:g}, got {fps!r}")
         fps = 25.0 if fps is None else fps
+        # meshes exported from an avatar bank lie in the avatar file's world: back to the bank's axes first
+        to_rig = None
+        if "rig_to_file" in z:
+            to_file = z.array("rig_to_file", kinds="f", shape=(4, 4)).astype(np.float64)
+            if not np.isfinite(to_file).all() or abs(np.linalg.det(to_file[:3, :3])) < 1e-12:
+                raise z.error("rig_to_file", "expected an invertible 4x4 transform")
+            to_rig = np.linalg.inv(to_file)
         enc = FapEncoder(bank, rotations=rotations)
 
         def frames():
             for i, p in enumerate(z.rows("positions")):
                 if not np.isfinite(p).all():
                     raise z.error("positions", f"frame {i} holds NaN or infinite coordinates")
-                yield enc.frame(i, np.asarray(p, dtype=np.float64))
+                p = np.asarray(p, dtype=np.float64)
+                if to_rig is not None:
+                    p = p @ to_rig[:3, :3].T + to_rig[:3, 3]
+                yield enc.frame(i, p)
 
         try:
             return write_fap(output, frames(), fps, name=os.path.basename(output), nframes=m.shape[0])

@@ -157,10 +157,14 @@ class GltfOutput(Output):
         return {"output": path, "output buffer": buffer_path(path)}
 
     def check_prepared(self, path: str, prepared) -> None:
-        """The bank has targets to export, in a layout the solver's weights play on."""
+        """The bank has targets to export, in a layout the solver's weights play on; an avatar bank's file is
+        still the one it was built from (before anything is solved)."""
+        from ..gltf.avatar import avatar_meta, check_avatar_source
         from ..gltf.targets import target_layout
 
         target_layout(prepared.solver.bank, self._layout(prepared))
+        if avatar_meta(prepared.solver.bank) is not None:
+            check_avatar_source(prepared.solver.bank)
 
     @staticmethod
     def _layout(prepared) -> str:
