@@ -102,7 +102,7 @@ def test_crossing_targets_meet():
 def test_contact_rules_by_name(default_bank):
     fapu = default_bank.fapu.as_dict()
     pairs = contact_pairs(["lips", "lids"], default_bank.fp_ids, fapu)
-    names = {(default_bank.fp_ids[u], default_bank.fp_ids[lo]) for u, lo, _ in pairs}
+    names = {(default_bank.fp_ids[u], default_bank.fp_ids[lo]) for u, lo, *_ in pairs}
     assert names == {("2.2", "2.3"), ("3.1", "3.3"), ("3.2", "3.4")}
     assert contact_pairs([], default_bank.fp_ids, fapu) == []
     with pytest.raises(ValueError, match="contact rule 'nose'"):

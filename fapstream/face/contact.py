@@ -17,10 +17,13 @@ from __future__ import annotations
 
 import numpy as np
 
-# rule -> (upper FP, lower FP) pairs, and how far apart a deep crossing leaves them, in a FAPU of the face
+# rule -> (upper FP, lower FP) pairs, how far apart a deep crossing leaves them (in a FAPU of the face), and
+# whether signed corrections of a held blend may close the pair only as far as the blend leaves it open
+# ("strict": a lid is a rotation, and corrections that cancel at its middle FP still close it past its corners)
+# or until the FPs touch ("net": the lips, whose corrections fit a mouth's opening and closing)
 RULES = {
-    "lips": ((("2.2", "2.3"),), "MNS0", 0.03),  # 0.6 mm on the head
-    "lids": ((("3.1", "3.3"), ("3.2", "3.4")), "IRISD0", 0.03),  # 0.35 mm on the head
+    "lips": ((("2.2", "2.3"),), "MNS0", 0.03, "net"),  # 0.6 mm on the head
+    "lids": ((("3.1", "3.3"), ("3.2", "3.4")), "IRISD0", 0.03, "strict"),  # 0.35 mm on the head
 }
 
 
@@ -47,24 +50,25 @@ def meet(upper: int, lower: int, fp_neutral: np.ndarray, disp: np.ndarray, mask:
     return out
 
 
-def contact_pairs(rules, fp_ids, fapu: dict) -> list[tuple[int, int, float]]:
-    """(upper row, lower row, margin) of every pair the named ``rules`` hold on a face with these FPs and FAPU
-    (model units); pairs whose FPs the face lacks are left out. An unknown rule name raises ValueError."""
+def contact_pairs(rules, fp_ids, fapu: dict) -> list[tuple[int, int, float, bool]]:
+    """(upper row, lower row, margin, strict) of every pair the named ``rules`` hold on a face with these FPs and
+    FAPU (margin in model units; strict: see :data:`RULES`); pairs whose FPs the face lacks are left out. An
+    unknown rule name raises ValueError."""
     index = {p: i for i, p in enumerate(fp_ids)}
     out = []
     for name in rules:
         if name not in RULES:
             raise ValueError(f"contact rule {name!r}: expected one of {', '.join(RULES)}")
-        pairs, unit, share = RULES[name]
+        pairs, unit, share, corrections = RULES[name]
         for up, lo in pairs:
             if up in index and lo in index:
-                out.append((index[up], index[lo], share * float(fapu[unit])))
+                out.append((index[up], index[lo], share * float(fapu[unit]), corrections == "strict"))
     return out
 
 
 def apply_contact(pairs, fp_neutral: np.ndarray, disp: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """``disp`` with every pair of :func:`contact_pairs` made to meet (see :func:`meet`)."""
-    for up, lo, margin in pairs:
+    for up, lo, margin, _ in pairs:
         disp = meet(up, lo, fp_neutral, disp, mask, margin)
     return disp
 
@@ -74,21 +78,25 @@ def hold(pairs, fp_neutral: np.ndarray, fp_disp: np.ndarray, member: np.ndarray 
     """``weights`` (R, K) with the blend held at contact, for every pair of :func:`contact_pairs`: the entries
     that close the pair (positive weight times a closing motion of its FPs, in the regions the two FPs belong
     to) are scaled back until together they close no more than the pair's opening at rest. With ``base`` (a
-    blend already held), ``weights`` is ``base`` plus signed corrections (the residual step's): the corrections'
-    closing terms, of either sign, are scaled back until they close no more than ``base`` leaves open. A copy
+    blend already held), ``weights`` is ``base`` plus signed corrections (the residual step's): their closing terms
+    (of either sign) are scaled back until they close no more than ``base`` leaves open (a strict pair), or no
+    more than that and what the corrections open themselves, so that the FPs touch (:data:`RULES`). A copy
     when changed, else ``weights``. ``fp_disp`` is the bank's (K, P, 3) FP motion, ``member`` its (P, R) region
     membership of each FP (None: one region)."""
     out = weights
-    for up, lo, _ in pairs:
+    for up, lo, _, strict in pairs:
         m = np.ones(out.shape[0]) if member is None else 0.5 * (member[up] + member[lo])
         motion = (fp_disp[:, up, 1] - fp_disp[:, lo, 1])[None, :] * m[:, None]  # (R, K) gap change per unit
         gap0 = fp_neutral[up, 1] - fp_neutral[lo, 1]
         if base is None:
             terms, room = out, gap0
             shut = np.where(terms > 0.0, np.minimum(motion * terms, 0.0), 0.0)
-        else:
-            terms, room = out - base, max(gap0 + float((motion * base).sum()), 0.0)
-            shut = np.minimum(motion * terms, 0.0)
+        else:  # the corrections may close what the base leaves open (and, on a net pair, what they open)
+            terms = out - base
+            change = motion * terms
+            opened = 0.0 if strict else float(np.maximum(change, 0.0).sum())
+            room = max(gap0 + float((motion * base).sum()) + opened, 0.0)
+            shut = np.minimum(change, 0.0)
         if room + shut.sum() >= 0.0:
             continue
         terms = np.where(shut < 0.0, terms * (room / -shut.sum()), terms)
