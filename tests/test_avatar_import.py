@@ -176,12 +176,16 @@ def test_parts_are_guessed_from_material_mesh_and_node_names(names, part):
 # ----- FP maps ------------------------------------------------------------------------------------------
 
 
-def test_without_fp_map_there_are_no_fps_and_a_bank_build_refuses(written, rigs):
-    from fapstream.bank.bank import build_bank
+def test_without_fp_map_the_fps_are_found_and_say_where_from(written, rigs):
+    from fapstream.face.fpfind import PLACEABLE
 
-    assert rigs["glb"].fp == {}
-    with pytest.raises(BankError, match="cannot measure FAPU"):
-        build_bank(rigs["glb"], "rig")
+    rig = rigs["glb"]
+    assert set(rig.fp) == set(PLACEABLE)
+    assert all(how.startswith("found: ") for how in rig.meta["fp_from"].values())
+    assert "mouthSmileLeft" in rig.meta["fp_from"]["8.3"]
+    assert set(rig.meta["fp_missing"]) == {"2.11", "2.12", "2.13", "2.14", "9.8", "9.9", "10.5", "10.6", "10.7",
+                                           "10.8", "10.9", "10.10", "11.1", "11.2", "11.3"}
+    assert load_avatar_rig(written["glb"].path, find_fps=False).fp == {}  # no finder: no FPs, none required
 
 
 def test_an_fp_map_dict_or_yaml_is_used_and_checked(written, tmp_path):
@@ -192,7 +196,9 @@ def test_an_fp_map_dict_or_yaml_is_used_and_checked(written, tmp_path):
     assert rig.meta["fp_problems"] == []
     y = tmp_path / "fp.yaml"
     y.write_text("fp:\n" + "".join(f'  "{k}": {v}\n' for k, v in sorted(a.fp_vertex.items())[:5]))
-    assert load_avatar_rig(a.path, fp_map=y).fp == dict(sorted(a.fp_vertex.items())[:5])
+    rig = load_avatar_rig(a.path, fp_map=y)  # five given, the rest found
+    assert rig.fp.items() >= dict(sorted(a.fp_vertex.items())[:5]).items() and len(rig.fp) > 60
+    assert rig.meta["fp_map"] == str(y) and rig.meta["fp_from"]["10.10"] == "fp_map"  # given, not found
     y.write_text("fp:\n  2.10: 5\n")
     with pytest.raises(BankError, match=r"fp\.yaml:2: FP id 2\.1 was read as a number"):
         load_avatar_rig(a.path, fp_map=y)
@@ -203,19 +209,40 @@ def test_an_fp_map_dict_or_yaml_is_used_and_checked(written, tmp_path):
 
 
 def test_an_fp_finder_plugs_in_and_the_fp_map_overrides_it(written):
+    from fapstream.face.fpfind import FpResult
+    from fapstream.mpeg4.fapu import REQUIRED_FPS
+
     a = written["glb"]
     seen = []
+    needed = {p: a.fp_vertex[p] for p in REQUIRED_FPS}
 
     def finder(rig):
         seen.append((dict(rig.fp), rig.n_vertices, "jawOpen" in rig.targets))
-        return {"9.3": a.fp_vertex["9.3"], "2.1": 0}
+        return {**needed, "9.3": a.fp_vertex["9.3"], "2.1": 0}
 
     rig = load_avatar_rig(a.path, fp_map={"2.1": a.fp_vertex["2.1"]}, find_fps=finder)
     assert seen == [({"2.1": a.fp_vertex["2.1"]}, len(a.neutral), True)]  # the fp_map's entries: anchors
-    assert rig.fp == {"9.3": a.fp_vertex["9.3"], "2.1": a.fp_vertex["2.1"]}
-    assert rig.meta["fp_from"] == {"9.3": "found", "2.1": "fp_map"}
+    assert rig.fp == {**needed, "9.3": a.fp_vertex["9.3"], "2.1": a.fp_vertex["2.1"]}
+    assert rig.meta["fp_from"]["9.3"] == "found" and rig.meta["fp_from"]["2.1"] == "fp_map"
+    # the richer form: where each came from, why the others are missing
+    rig = load_avatar_rig(a.path, find_fps=lambda rig: FpResult(needed, {p: "by hand" for p in needed},
+                                                                {"9.3": "no nose"}))
+    assert rig.meta["fp_from"]["3.5"] == "found: by hand" and rig.meta["fp_missing"] == {"9.3": "no nose"}
     with pytest.raises(BankError, match="FPs found: FP 9.3 -> -1"):
         load_avatar_rig(a.path, find_fps=lambda rig: {"9.3": -1})
+
+
+def test_an_fp_the_fapu_need_and_nobody_places_is_one_line_naming_it_why_and_how(written):
+    from fapstream.face.fpfind import FpResult
+
+    a = written["glb"]
+    some = {p: v for p, v in a.fp_vertex.items() if p != "9.15"}
+    msg = _refused(a.path, r"cannot place the feature point the FAPU are measured from: 9\.15 \(bottom middle edge "
+                           r"of the nose\): no upper lip; give it in an FP map YAML \(fp_map\), "
+                           r"e\.g\. \"9\.15\": VERTEX$",
+                   find_fps=lambda rig: FpResult(some, {}, {"9.15": "no upper lip"}))
+    assert "--" not in msg  # the library names no flag
+    assert load_avatar_rig(a.path, fp_map=some, find_fps=False).fp == some  # no finder, nothing required
 
 
 @pytest.mark.slow
@@ -241,7 +268,8 @@ def test_the_test_avatars_are_valid_gltf(written, which):
 
 
 def test_a_cube_with_targets_loads_but_looks_nowhere_and_has_no_eyes(written):
-    rig = load_avatar_rig(written["cube"])
+    _refused(written["cube"], r"nothing face-like to place the MPEG-4 feature points on \(no ARKit-named targets")
+    rig = load_avatar_rig(written["cube"], find_fps=False)
     assert set(rig.targets) == {"grow", "lift"} and rig.meta["arkit"] == {}
     assert rig.meta["facing"]["how"].startswith("the file's convention")
     assert rig.eye_vertices == {} and rig.pivot is None and rig.fp == {}
@@ -298,7 +326,7 @@ def _refused(path, pattern, **kw) -> str:
 
 
 def test_the_tiny_base_loads(tmp_path):
-    rig = load_avatar_rig(_write(tmp_path, _tiny()))
+    rig = load_avatar_rig(_write(tmp_path, _tiny()), find_fps=False)  # a quad: nothing to find FPs on
     assert rig.n_vertices == 4 and set(rig.targets) == {"jawOpen"}
 
 
@@ -356,7 +384,7 @@ def test_a_vrm_without_expressions_warns_and_uses_the_target_names(tmp_path, cap
     doc["extensionsUsed"] = ["VRM"]
     doc["extensions"] = {"VRM": {"specVersion": "0.0", "blendShapeMaster": {"blendShapeGroups": []}}}
     with caplog.at_level(logging.WARNING, logger="fapstream.importers.avatar"):
-        rig = load_avatar_rig(_write(tmp_path, doc, "noexpr.vrm"))
+        rig = load_avatar_rig(_write(tmp_path, doc, "noexpr.vrm"), find_fps=False)
     assert "a VRM 0.x file without expressions binding morph targets: using the meshes' target names" in caplog.text
     assert set(rig.targets) == {"jawOpen"} and rig.meta["vrm"] == "0.x"
 
@@ -402,7 +430,7 @@ def test_the_face_is_the_mesh_with_the_most_named_targets(tmp_path):
     doc["meshes"][1]["extras"]["targetNames"] = ["jawOpen", "smile"]
     doc["nodes"] = [{"name": "Body", "mesh": 0}, {"name": "Head", "mesh": 1}]
     doc["scenes"] = [{"nodes": [0, 1]}]
-    rig = load_avatar_rig(_write(tmp_path, doc))
+    rig = load_avatar_rig(_write(tmp_path, doc), find_fps=False)
     assert rig.meta["face_mesh"] == 1 and set(rig.targets) == {"jawOpen", "smile"}
     assert [p["mesh"] for p in rig.meta["primitives"]] == [1, 0]  # the face's vertices first
     assert rig.meta["ignored_targets"] == {"0": ["target_0", "target_1", "target_2"]}
@@ -410,8 +438,28 @@ def test_the_face_is_the_mesh_with_the_most_named_targets(tmp_path):
 
 def test_a_mirroring_node_reverses_the_winding(tmp_path):
     doc = _tiny()
-    assert load_avatar_rig(_write(tmp_path, doc)).faces.tolist() == [[0, 1, 2], [0, 2, 3]]
+    assert load_avatar_rig(_write(tmp_path, doc), find_fps=False).faces.tolist() == [[0, 1, 2], [0, 2, 3]]
     doc["nodes"][0]["scale"] = [-1, 1, 1]
-    rig = load_avatar_rig(_write(tmp_path, doc))
+    rig = load_avatar_rig(_write(tmp_path, doc), find_fps=False)
     assert rig.faces.tolist() == [[0, 2, 1], [0, 3, 2]]  # still facing out of the quad, as glTF renders it
     assert rig.neutral[1, 0] == -1.0
+
+
+@pytest.mark.slow
+def test_an_avatar_bank_names_the_copy_it_was_loaded_from(written, tmp_path, monkeypatch):
+    # the bank cache's key leaves out where a rig was read from (the same file elsewhere makes the same bank), so
+    # a cached bank must still say which copy this one is: an avatar clip rereads that file
+    import shutil
+
+    from fapstream.bank import sources
+
+    monkeypatch.setenv("FAPSTREAM_CACHE", str(tmp_path / "cache"))
+    first, second = tmp_path / "a" / "mine.glb", tmp_path / "b" / "mine.glb"
+    for p in (first, second):
+        p.parent.mkdir()
+        shutil.copy(written["glb"].path, p)
+    a = sources.load_bank(str(first))
+    sources._built_bank.cache_clear()  # noqa: SLF001 - a second process would start with it empty
+    b = sources.load_bank(str(second))
+    assert a.meta["rig_meta"]["source"] == str(first)
+    assert b.meta["rig_meta"]["source"] == str(second)

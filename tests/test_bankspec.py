@@ -205,9 +205,9 @@ def test_an_avatar_file_is_a_rig_and_its_bank_needs_fps(tmp_path, monkeypatch):
 
     monkeypatch.setenv("FAPSTREAM_CACHE", str(tmp_path / "cache"))
     cube = write_cube(tmp_path / "cube.glb")
-    rig = load_rig(str(cube))
-    assert set(rig.targets) == {"grow", "lift"} and rig.units == "m"
-    with pytest.raises(BankError, match="cannot measure FAPU"):
+    with pytest.raises(BankError, match="nothing face-like to place the MPEG-4 feature points on"):
+        load_rig(str(cube))  # its FPs are looked for when it loads
+    with pytest.raises(BankError, match="nothing face-like"):
         load_bank(str(cube))
     with pytest.raises(BankError, match=r"nothere\.vrm: no such avatar file"):
         load_rig(str(tmp_path / "nothere.vrm"))

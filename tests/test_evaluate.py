@@ -84,3 +84,16 @@ def test_eval_on_a_users_ground_truth_file(tmp_path, capsys):
     bad = tmp_path / "bad.npz"
     np.savez(bad, positions=positions[:, :10])
     assert main(["eval", "--truth", str(bad), "-q"]) == 2
+
+
+@pytest.mark.slow
+def test_the_default_beats_the_old_default_on_the_built_in_head():
+    # the head has contact rules (lips, lids) the toy face lacks: a rule that holds the residual step too hard
+    # once made the default four times worse than the old default here while every other test passed
+    _, rig_bank, key_bank = ev.rig_banks("default")
+    pair = [v for v in ev.VARIANTS if v[0] in ("ga", ev.OLD_DEFAULT)]
+    for name, make in ev.SEQUENCES.items():
+        rows = {r.name: r for r in ev.sequence_eval(key_bank, make(rig_bank, key_bank, 120, 0), pair, seed=0,
+                                                    floors=False)}
+        assert rows["ga"].rel < 0.75 * rows[ev.OLD_DEFAULT].rel, (name, rows["ga"].rel, rows[ev.OLD_DEFAULT].rel)
+        assert rows["ga"].extra["jitter"] < 1.5, (name, rows["ga"].extra["jitter"])

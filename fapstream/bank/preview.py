@@ -100,3 +100,87 @@ def _layout_panel(bank: Bank, name: str, cell: tuple[int, int], label_height: in
         d.rectangle([x, y + 2, x + 8, y + 10], fill=c)
         d.text((x + 12, y), rname, fill=(220, 220, 220))
     return np.asarray(panel)
+
+
+# FP sources, as the picture colours them: (name, colour), in the legend's order
+FP_SOURCES = (("ARKit motion", (255, 150, 40)), ("geometry", (60, 200, 255)), ("FaceMesh", (240, 80, 220)),
+              ("fp_map", (90, 230, 90)))
+FP_FACE_GROUPS = (2, 3, 4, 5, 8, 9)  # the FPs the views are framed on
+
+
+def fp_source(how: str) -> str:
+    """The source a ``meta["fp_from"]`` entry names: fp_map, FaceMesh, ARKit motion or geometry."""
+    from ..face.fpfind import LANDMARK_HOW
+
+    if how == "fp_map":
+        return "fp_map"
+    if LANDMARK_HOW in how:
+        return "FaceMesh"
+    return "ARKit motion" if "motion" in how.split(";")[0] else "geometry"
+
+
+def fp_picture(face, output: str | None = None, yaws: tuple[float, ...] = (0.0, 35.0),
+               size: tuple[int, int] = (720, 864), gl: str = "auto") -> np.ndarray:
+    """The FPs of a rig or bank (``face``: a :class:`~fapstream.face.rig.Rig` or a :class:`Bank`) drawn labelled on
+    its neutral face, a view per yaw (degrees; 0 frontal, 35 three-quarter), coloured by where each came from
+    (``meta["fp_from"]``); an FP the surface hides in a view is drawn hollow. Writes ``output`` if given."""
+    from PIL import Image, ImageDraw
+
+    from ..face.fpfind import zbuffer
+    from ..mpeg4.fdp import feature_point
+    from ..render import CameraSettings, Renderer, RenderSettings, save_png
+    from .fplandmarks import project
+
+    if isinstance(face, Bank):
+        fp = dict(zip(face.fp_ids, (int(v) for v in face.fp_vertex), strict=True))
+        source = (face.meta.get("rig_meta") or {}).get("fp_from") or {}
+    else:
+        fp, source = dict(face.fp), face.meta.get("fp_from") or {}
+    if not fp:
+        from ..errors import BankError
+
+        raise BankError(f"{face.name}: no feature points to draw")
+    frame = np.array([v for p, v in fp.items() if feature_point(p).group in FP_FACE_GROUPS] or list(fp.values()))
+    w, h = size
+    panels = []
+    for yaw in yaws:
+        settings = RenderSettings(width=w, height=h, gl=gl, camera=CameraSettings(yaw_deg=yaw, margin=1.25)).check()
+        with Renderer(face.faces, face.neutral, face.face_part, face.part_names, settings, frame) as r:
+            rgb, camera = r.render(face.neutral), r.camera
+        q = project(face.neutral, camera, (w, h))
+        solid = ~np.isin(np.asarray(face.part_names)[face.face_part], ("cornea", "lashes"))  # not see-through
+        _, depth = zbuffer(np.c_[q[:, 0], h - q[:, 1]], q[:, 2], face.faces[solid], np.zeros(2), 1.0, (h, w))
+        img = Image.fromarray(rgb)
+        draw = ImageDraw.Draw(img)
+        boxes: list[tuple[float, float, float, float]] = []
+        for pid, v in sorted(fp.items(), key=lambda kv: -q[kv[1], 2]):
+            x, y = q[v, 0], q[v, 1]
+            if not (0 <= x < w and 0 <= y < h):
+                continue
+            row, col = int(np.clip(round(h - y), 0, h - 1)), int(np.clip(round(x), 0, w - 1))
+            shown = q[v, 2] >= depth[row, col] - 3e-3 * camera.distance
+            colour = dict(FP_SOURCES)[fp_source(source.get(pid, "found"))]
+            dot = (x - 3, y - 3, x + 3, y + 3)
+            draw.ellipse(dot, fill=colour if shown else None, outline=(0, 0, 0) if shown else colour)
+            tw, th = draw.textlength(pid), 10
+            for dx, dy in ((5, -12), (5, 2), (-5 - tw, -12), (-5 - tw, 2), (5, -24), (-5 - tw, 14), (5, 14),
+                           (-5 - tw, -24)):
+                box = (x + dx, y + dy, x + dx + tw, y + dy + th)
+                if not any(b[0] < box[2] and box[0] < b[2] and b[1] < box[3] and box[1] < b[3] for b in boxes):
+                    break
+            boxes.append(box)
+            draw.text((box[0], box[1]), pid, fill=colour if shown else (170, 170, 170))
+        draw.text((8, 6), f"{face.name}: {len(fp)} FPs, yaw {yaw:g}", fill=(235, 235, 235))
+        panels.append(np.asarray(img))
+    legend = Image.new("RGB", (w * len(panels), 22), (24, 24, 28))
+    d = ImageDraw.Draw(legend)
+    x = 8
+    for name, colour in FP_SOURCES:
+        d.ellipse((x, 7, x + 8, 15), fill=colour)
+        d.text((x + 12, 5), name, fill=(235, 235, 235))
+        x += 24 + int(d.textlength(name))
+    d.text((x + 10, 5), "hollow: hidden in this view", fill=(200, 200, 200))
+    sheet = np.concatenate([np.concatenate(panels, axis=1), np.asarray(legend)], axis=0)
+    if output is not None:
+        save_png(sheet, output)
+    return sheet

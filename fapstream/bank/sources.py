@@ -208,8 +208,14 @@ def _built_bank(rig_spec: str, recipes: str) -> Bank:
     rig = load_rig(rig_spec)
     recipe_key = RIG if rec is None else open(rec.source, "rb").read()
     key = digest(FORMAT_VERSION, rig_fingerprint(rig), recipe_key, _code_version())
-    return cached(BANK_CACHE_KIND, key, lambda: build_bank(rig, RIG if rec is None else rec),
+    bank = cached(BANK_CACHE_KIND, key, lambda: build_bank(rig, RIG if rec is None else rec),
                   lambda bank, tmp: bank.save(tmp), Bank.load)
+    # the key leaves out where the rig was read from (the same files elsewhere make the same bank), so a cached
+    # bank may name another copy: it says where this one was read from
+    rig_meta = bank.meta.get("rig_meta") if isinstance(bank.meta, dict) else None
+    if isinstance(rig_meta, dict):
+        rig_meta.update({k: rig.meta[k] for k in PROVENANCE_KEYS if k in rig.meta})
+    return bank
 
 
 PROVENANCE_KEYS = ("source", "sources")  # rig metadata saying where it was read from

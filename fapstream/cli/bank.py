@@ -17,6 +17,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                        epilog="examples:\n  fapplay bank build --rig default -o head.npz\n"
                               "  fapplay bank build --rig ict:../ICT-FaceKit/FaceXModel --recipes rig -o ict_rig.npz\n"
                               "  fapplay bank info head.npz --json\n  fapplay bank preview default -o sheet.png\n"
+                              "  fapplay bank preview avatar.glb -o fps.png --fps\n"
+                              "  fapplay bank build --rig avatar.vrm --fp-map fp.yaml -o avatar.npz\n"
                               "  fapplay bank export default -o face.glb",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = p.add_subparsers(dest="bank_command", metavar="ACTION", required=True, parser_class=Parser)
@@ -27,11 +29,13 @@ def add_parser(sub) -> argparse.ArgumentParser:
     b.add_argument("--recipes", default=None, help="recipe YAML, 'default', or 'rig' for one entry per shape "
                    "target (default: 'default' for default/ict rigs, 'rig' for dir: rigs)")
     b.add_argument("-o", "--output", required=True, help="bank file to write (.npz)")
+    _fp_flags(b)
     add_verbosity(b)
     i = bsub.add_parser("info", help="describe a bank")
     i.add_argument("bank", help=BANK_HELP)
     i.add_argument("--json", action="store_true",
                    help="print JSON (stable keys: vertices, faces, labels, fp, fapu, ...)")
+    _fp_flags(i)
     add_verbosity(i)
     v = bsub.add_parser("preview", help="render a labelled contact sheet of every bank entry (or, with --regions, "
                         "the region layouts)")
@@ -44,6 +48,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     v.add_argument("--regions", nargs="?", const="all", default=None, metavar="LAYOUTS",
                    help="draw the region layouts on the neutral face instead (all, or a comma list of 4, 8, learned; "
                         "what --solver-option regions=... picks)")
+    v.add_argument("--fps", action="store_true", help="draw the feature points, labelled and coloured by where "
+                   "each came from, on a frontal and a 3/4 view of the neutral face instead")
+    _fp_flags(v)
     add_verbosity(v)
     from ..gltf.targets import LAYOUTS, SPLIT
 
@@ -62,6 +69,44 @@ def add_parser(sub) -> argparse.ArgumentParser:
                         "--solver-option regions")
     add_verbosity(e)
     return p
+
+
+def _fp_flags(p: argparse.ArgumentParser) -> None:
+    """The flags that say how an avatar's FPs are placed."""
+    p.add_argument("--fp-map", default=None, metavar="FILE.yaml",
+                   help="an avatar's FPs to use over the ones found (an fp: mapping of FDP id to vertex index, "
+                        "'\"2.4\": 1234')")
+    p.add_argument("--landmarks", action="store_true",
+                   help="also run MediaPipe FaceMesh on a frontal render of an avatar (the track extra): it places "
+                        "what the avatar's ARKit targets and geometry cannot and cross-checks the rest")
+
+
+def _avatar_fp_options(args, word: str | None) -> dict | None:
+    """{fp_map, landmarks} when --fp-map or --landmarks are given for the avatar ``word`` (None when neither is);
+    a ConfigError when given for something else."""
+    from ..bank.sources import BankSpec, is_avatar_path
+
+    if args.fp_map is None and not args.landmarks:
+        return None
+    spec = BankSpec.parse(word) if word is not None and not is_avatar_path(word) else None
+    rig = word if spec is None else spec.rig if spec.kind == "rig" else None
+    flag_name = "--fp-map" if args.fp_map is not None else "--landmarks"
+    if rig is None or not is_avatar_path(rig):
+        raise ConfigError(f"{flag_name}: only for an avatar file (.glb, .gltf, .vrm), got {word}")
+    return {"path": rig, "fp_map": args.fp_map, "landmarks": args.landmarks}
+
+
+def _avatar_bank(args, word: str):
+    """The bank of an avatar spec built from its rig with --fp-map/--landmarks, or None when neither is given."""
+    options = _avatar_fp_options(args, word)
+    if options is None:
+        return None
+    from ..bank.bank import build_bank
+    from ..bank.fplandmarks import load_avatar
+    from ..bank.sources import BankSpec
+
+    spec = BankSpec.parse(word)
+    return build_bank(load_avatar(**options), spec.recipes)
 
 
 def run(args) -> int:
@@ -96,9 +141,16 @@ def build(args) -> int:
     from ..util.atomic import check_writable_folder
 
     recipes = args.recipes or default_recipes(args.rig)
-    _check_distinct(None, {"output": args.output}, recipes=None if recipes == RIG or recipes in BUILTIN else recipes)
+    _check_distinct(None, {"output": args.output}, recipes=None if recipes == RIG or recipes in BUILTIN else recipes,
+                    fp_map=args.fp_map)
     check_writable_folder(args.output)  # before the build, not after it
-    rig = load_rig(args.rig)
+    options = _avatar_fp_options(args, args.rig)
+    if options is not None:
+        from ..bank.fplandmarks import load_avatar
+
+        rig = load_avatar(**options)
+    else:
+        rig = load_rig(args.rig)
     bank = build_bank(rig, recipes)
     bank.save(args.output)
     print_summary(args, f"wrote {args.output}: {bank.K} entries, {bank.V} vertices, {bank.P} feature points")
@@ -109,7 +161,7 @@ def info(args) -> int:
     """``bank info``: what a bank holds, as text or JSON."""
     from ..bank.summary import bank_summary
 
-    d = bank_summary(load_bank(args.bank))
+    d = bank_summary(_avatar_bank(args, args.bank) or load_bank(args.bank))
     if args.json:
         print(json.dumps(d, indent=2))
     else:
@@ -130,12 +182,36 @@ def preview(args) -> int:
 
     if args.regions is not None:
         return regions_preview(args)
+    if args.fps:
+        return fps_preview(args)
     w, h = flag(parse_size, args.cell, "--cell")
-    _check_distinct(args.bank, {"output": args.output})
+    _check_distinct(args.bank, {"output": args.output}, fp_map=args.fp_map)
     check_writable_folder(args.output)  # before rendering every entry
-    bank = load_bank(args.bank)
+    bank = _avatar_bank(args, args.bank) or load_bank(args.bank)
     contact_sheet(bank, args.output, cell=(w, h), columns=args.columns, yaw=args.yaw, gl=args.gl)
     print_summary(args, f"wrote {args.output}: {bank.K} entries")
+    return 0
+
+
+def fps_preview(args) -> int:
+    """``bank preview --fps``: the feature points drawn on the neutral face (an avatar's as found)."""
+    from ..bank.preview import fp_picture
+    from ..bank.sources import BankSpec, is_avatar_path
+    from ..util.atomic import check_writable_folder
+
+    _check_distinct(args.bank, {"output": args.output}, fp_map=args.fp_map)
+    check_writable_folder(args.output)
+    spec = BankSpec.parse(args.bank)
+    if spec.kind == "rig" and is_avatar_path(spec.rig):  # the rig's FPs as found: no bank to build
+        from ..bank.fplandmarks import load_avatar
+
+        face = load_avatar(spec.rig, fp_map=args.fp_map, landmarks=args.landmarks)
+    else:
+        _avatar_fp_options(args, args.bank)  # refuses --fp-map and --landmarks for other banks
+        face = load_bank(args.bank)
+    fp_picture(face, args.output, gl=args.gl)
+    n = len(face.fp) if hasattr(face, "fp") else face.P
+    print_summary(args, f"wrote {args.output}: {n} feature points")
     return 0
 
 
@@ -158,15 +234,15 @@ def regions_preview(args) -> int:
     return 0
 
 
-def _check_distinct(bank: str | None, outputs: dict, recipes: str | None = None) -> None:
+def _check_distinct(bank: str | None, outputs: dict, recipes: str | None = None, fp_map: str | None = None) -> None:
     """No output of an action is a file it reads (the bank spec ``bank``'s bank file or recipes, the ``recipes``
-    file of a build), or another output; before any work."""
+    file of a build, the FP map), or another output; before any work."""
     from ..bank.sources import BankSpec
     from ..util.paths import check_distinct
 
     # a spec names at most one file (the bank file, or a recipes file)
     check_distinct({"bank": (BankSpec.parse(bank).files() or [None])[0] if bank is not None else None,
-                    "recipes": recipes}, outputs)
+                    "recipes": recipes, "FP map": fp_map}, outputs)
 
 
 ACTIONS = {"build": build, "info": info, "preview": preview, "export": export}

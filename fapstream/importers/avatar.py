@@ -27,8 +27,11 @@ What becomes what:
   from that convention. ``meta["rig_to_file"]`` is the 4x4 matrix taking rig coordinates to the file's world;
   units are the file's metres (``units = "m"``). A mirroring transform reverses a primitive's winding, as glTF says;
 - FPs: ``fp_map`` (a YAML file with an ``fp:`` mapping like a mesh folder's ``fp.yaml``, or a dict FDP id ->
-  vertex index), over what ``find_fps(rig)`` returns; neither given: no FPs (a bank build then refuses the rig).
-  ``meta["fp_from"]`` says which FP came from where.
+  vertex index), over what ``find_fps(rig)`` returns: by default :func:`fapstream.face.fpfind.find_fps` (from the
+  rig's geometry, ARKit-named targets, parts and eyes), which is not run when the ``fp_map`` gives every FP a
+  low-level FAP moves. ``meta["fp_from"]`` says where each FP came from (``fp_map``, or ``found: HOW``),
+  ``meta["fp_missing"]`` why the others are missing. An FP the FAPU are measured between that neither places is
+  an error naming it, why it could not be placed and how to give it; a face with nothing face-like is refused.
 
 The JSON is read as plain data and checked field by field (pygltflib's decoder makes a primitive's attributes an
 object or a dict depending on their names, and fills in a missing ``asset``); pygltflib writes glTF elsewhere.
@@ -54,8 +57,10 @@ import numpy as np
 
 from ..errors import BankError
 from ..face.fpcheck import check_fp_map
+from ..face.fpfind import FAP_FPS, FpResult
 from ..face.rig import PART_NAMES, Rig
-from ..mpeg4.fdp import FP_IDS
+from ..mpeg4.fapu import REQUIRED_FPS
+from ..mpeg4.fdp import FP_IDS, feature_point
 from ..util.text import has_control, one_line, short_repr
 
 log = logging.getLogger(__name__)
@@ -88,7 +93,7 @@ _PART_WORDS = (("lash", "lashes", False), ("eyeline", "lashes", False), ("brow",
                ("mouth", "mouth", False), ("lip", "lips", False), ("hair", "hair", False))
 _FACINGS = {"+z": (0.0, 0.0, 1.0), "-z": (0.0, 0.0, -1.0), "+x": (1.0, 0.0, 0.0), "-x": (-1.0, 0.0, 0.0)}
 
-FpFinder = Callable[[Rig], Mapping[str, int]]
+FpFinder = Callable[[Rig], "Mapping[str, int] | FpResult"]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -900,11 +905,13 @@ def _keyed_targets(path: str, names: _Names, deltas: list[np.ndarray], R: np.nda
 
 
 def load_avatar_rig(path: str | os.PathLike, fp_map: str | os.PathLike | Mapping | None = None,
-                    find_fps: FpFinder | None = None) -> Rig:
+                    find_fps: FpFinder | bool | None = None) -> Rig:
     """The avatar at ``path`` (.glb, .gltf or .vrm) as a Rig (see the module docstring).
 
-    ``find_fps(rig) -> {FDP id: vertex}`` places FPs on the rig as loaded, whose ``fp`` holds the ``fp_map``'s
-    entries (anchors it may use); the ``fp_map``'s entries replace any it returns."""
+    ``find_fps(rig)`` places FPs on the rig as loaded, whose ``fp`` holds the ``fp_map``'s entries (anchors it may
+    use), returning ``{FDP id: vertex}`` or an :class:`~fapstream.face.fpfind.FpResult`; the ``fp_map``'s entries
+    replace any it returns. None: the default finder; False: no finder and no FPs required (the ``fp_map``'s
+    entries only)."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise BankError(f"{path}: no such avatar file")
@@ -987,14 +994,46 @@ def load_avatar_rig(path: str | os.PathLike, fp_map: str | os.PathLike | Mapping
     given = parse_fp_map(fp_map, V) if fp_map is not None else {}
     rig.fp = dict(given)
     rig.check()
-    found = parse_fp_map(dict(find_fps(rig)), V, f"{path}: FPs found") if find_fps is not None else {}
+    found, how, missing = _found_fps(rig, path, V, given, find_fps)
     rig.fp = {**found, **given}
     if rig.fp:
         if isinstance(fp_map, (str, os.PathLike)):
             rig.meta["fp_map"] = os.fspath(fp_map)
-        rig.meta["fp_from"] = {k: "fp_map" if k in given else "found" for k in rig.fp}
+        rig.meta["fp_from"] = {k: "fp_map" if k in given else f"found: {how[k]}" if k in how else "found"
+                               for k in FP_IDS if k in rig.fp}
+        rig.meta["fp_missing"] = {k: why for k, why in missing.items() if k not in rig.fp}
         problems = check_fp_map(rig.fp_positions(), symmetric=False)
         for msg in problems:
             log.warning("%s: FP map: %s", path, msg)
         rig.meta["fp_problems"] = problems
+    if find_fps is not False:
+        _require_fapu_fps(rig, path, missing)
     return rig.check()
+
+
+def _found_fps(rig: Rig, path: str, V: int, given: dict[str, int], finder
+               ) -> tuple[dict[str, int], dict[str, str], dict[str, str]]:
+    """(FDP id -> vertex, how, why missing) from the finder; nothing when it is off or the fp_map is complete."""
+    if finder is False or (finder is None and set(FAP_FPS) <= set(given)):
+        return {}, {}, {}
+    if finder is None:
+        from ..face import fpfind
+
+        finder = fpfind.find_fps
+    result = finder(rig)
+    if isinstance(result, FpResult):
+        fp, how, missing = result.fp, result.how, result.missing
+    else:
+        fp, how, missing = dict(result), {}, {}
+    return parse_fp_map(dict(fp), V, f"{path}: FPs found"), dict(how), dict(missing)
+
+
+def _require_fapu_fps(rig: Rig, path: str, missing: dict[str, str]) -> None:
+    """One line naming the FPs the FAPU need that the rig lacks: why, and how to give them."""
+    lacking = [p for p in REQUIRED_FPS if p not in rig.fp]
+    if not lacking:
+        return
+    why = "; ".join(f"{p} ({feature_point(p).description}): {missing.get(p, 'not found')}" for p in lacking)
+    raise BankError(f"{path}: cannot place the feature point{'s' * (len(lacking) > 1)} the FAPU are measured "
+                    f"from: {why}; give {'them' if len(lacking) > 1 else 'it'} in an FP map YAML (fp_map), e.g. "
+                    f"\"{lacking[0]}\": VERTEX")
