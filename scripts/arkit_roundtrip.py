@@ -9,9 +9,13 @@ solver, the weights written per shape), and both captures are made into meshes t
 of the take's own meshes from the neutral, on the face skin (``fapstream.bank.arkit.mesh_error``); per shape, the
 mean absolute weight difference and the mesh error that difference alone makes. Angles: the largest difference of
 the eye and head angle columns. Rows: encode and play on ``ict@rig``; encode and play on ``ict`` (its key
-expressions: the meshes and the weights come from ``ict@rig``, the latter by the fitted mapping).
+expressions: the meshes and the weights come from ``ict@rig``, the latter by the fitted mapping); and for each
+``--avatar`` (a glTF/VRM file, or ``heldout:SEED`` for the test suite's held-out avatar of that seed, made from
+ICT-FaceKit with other proportions and vertex order by ``tests/avatars.py``), encode and play on the avatar, the
+error measured on the avatar's own mesh through its own targets.
 
-Usage: python scripts/arkit_roundtrip.py [--take PATH] [--frames N] [--md docs/eval/arkit_roundtrip.md]
+Usage: python scripts/arkit_roundtrip.py [--take PATH] [--frames N] [--avatar FILE|heldout:SEED ...]
+       [--md docs/eval/arkit_roundtrip.md]
 """
 
 from __future__ import annotations
@@ -48,8 +52,21 @@ def cut(take: Path, frames: int, folder: str) -> str:
     return path
 
 
+def avatar_file(word: str, folder: str) -> str:
+    """An avatar file: the path itself, or for ``heldout:SEED`` the test suite's held-out avatar of that seed."""
+    if not word.startswith("heldout:"):
+        return word
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from avatars import write_avatar
+
+    return str(write_avatar(Path(folder), "glb", seed=int(word.split(":", 1)[1])).path)
+
+
 def round_trip(take: str, encode_bank: str, play_bank: str, folder: str) -> dict:
-    fap, back = os.path.join(folder, f"{encode_bank}.fap"), os.path.join(folder, f"{play_bank}.csv")
+    name = os.path.basename(play_bank)
+    fap, back = os.path.join(folder, f"{name}.fap"), os.path.join(folder, f"{name}.csv")
     t0 = time.perf_counter()
     done = encode_capture(take, encode_bank, fap)
     t1 = time.perf_counter()
@@ -58,9 +75,11 @@ def round_trip(take: str, encode_bank: str, play_bank: str, folder: str) -> dict
     ref, got = read_capture(take), read_capture(back)
     with open(take, encoding="utf-8") as a, open(back, encoding="utf-8") as b:
         same_header = a.readline() == b.readline() == ",".join(LIVELINK_HEADER) + "\n"
-    err = mesh_error(load_bank("ict@rig"), ref, got)
-    return {"encode": encode_bank, "play": play_bank, "frames": (ref.frames, got.frames), "header": same_header,
-            "error": err, "eyes": float(np.abs(ref.eyes[:, :, :2] - got.eyes[:, :, :2]).max()),
+    measured = load_bank(play_bank if play_bank.lower().endswith((".glb", ".gltf", ".vrm")) else "ict@rig")
+    err = mesh_error(measured, ref, got)
+    return {"encode": os.path.basename(encode_bank), "play": name, "units": measured.units,
+            "frames": (ref.frames, got.frames), "header": same_header, "error": err,
+            "eyes": float(np.abs(ref.eyes[:, :, :2] - got.eyes[:, :, :2]).max()),
             "head": float(np.abs(ref.head - got.head).max()), "seconds": (t1 - t0, t2 - t1),
             "warnings": done.warnings}
 
@@ -68,15 +87,17 @@ def round_trip(take: str, encode_bank: str, play_bank: str, folder: str) -> dict
 def report(rows: list[dict], take: str) -> str:
     lines = ["# ARKit -> FAP -> ARKit round trip on a real take", "",
              f"`python scripts/arkit_roundtrip.py` on `{os.path.basename(take)}`: the take encoded as a FAP stream, "
-             "played back to Live Link CSV, both made into meshes through ICT-FaceKit's rig bank (`ict@rig`); error = "
-             "mean vertex distance / mean vertex motion on the face skin (goal <= 0.06).", "",
+             "played back to Live Link CSV, both made into meshes through ICT-FaceKit's rig bank (`ict@rig`), or "
+             "for an avatar through the avatar's own targets; error = mean vertex distance / mean vertex motion on "
+             "the face skin (goal <= 0.06).", "",
              "| encode on | play on | frames in/out | same header | mesh error / motion | mean error | mean motion "
              "| eye angles, max diff (rad) | head (rad) | encode s | play s |", "|---|---|---|---|---:|---:|---:|---:|"
              "---:|---:|---:|"]
     for r in rows:
         e = r["error"]
         lines.append(f"| {r['encode']} | {r['play']} | {r['frames'][0]} / {r['frames'][1]} | {r['header']} | "
-                     f"{e.ratio:.4f} | {e.error:.4f} cm | {e.motion:.4f} cm | {r['eyes']:.2g} | {r['head']:.2g} | "
+                     f"{e.ratio:.4f} | {e.error:.4g} {r['units']} | {e.motion:.4g} {r['units']} | {r['eyes']:.2g} | "
+                     f"{r['head']:.2g} | "
                      f"{r['seconds'][0]:.1f} | {r['seconds'][1]:.1f} |")
     lines += ["", "Per shape (first row), worst 10 by the mesh error its weight difference alone makes:", "",
               "| shape | mean weight | mean abs weight diff | mesh share |", "|---|---:|---:|---:|"]
@@ -94,11 +115,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--take", type=Path, default=TAKE)
     ap.add_argument("--frames", type=int, default=0, help="the first N rows only (0: all)")
+    ap.add_argument("--avatar", action="append", default=[], help="an avatar file, or heldout:SEED (repeatable)")
     ap.add_argument("--md", type=Path, default=None, help="write the report here (docs/eval/arkit_roundtrip.md)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         take = cut(args.take, args.frames, folder)
-        rows = [round_trip(take, enc, play, folder) for enc, play in ROWS]
+        avatars = [avatar_file(a, folder) for a in args.avatar]
+        rows = [round_trip(take, enc, play, folder) for enc, play in ROWS + tuple((a, a) for a in avatars)]
         text = report(rows, take)
     print(text)
     if args.md:

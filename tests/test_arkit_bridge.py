@@ -315,3 +315,22 @@ def test_arkit_outputs_write_nothing_on_failure(round_trip, tmp_path, monkeypatc
         with pytest.raises(OSError, match="disk full"):
             fapstream.play(fap, tmp_path / name, bank="ict@rig")
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_a_take_round_trips_through_a_held_out_avatar_via_the_cli(fapplay, cut, tmp_path):
+    # issue 24: encode a Live Link take on an avatar the project has never seen (FPs found on it), play the stream
+    # back on it to Live Link CSV: the same header and frame count, and its own mesh within 0.06 of the motion
+    from avatars import write_avatar
+
+    avatar = write_avatar(tmp_path, "glb", seed=3).path
+    fap, back = tmp_path / "c.fap", tmp_path / "back.csv"
+    run = fapplay("encode", cut, "--bank", avatar, "-o", fap)
+    assert run.code == 0, run.err
+    run = fapplay(fap, "--bank", avatar, "-o", back)
+    assert run.code == 0, run.err
+    assert back.read_text(encoding="utf-8").splitlines()[0] == cut.read_text(encoding="utf-8").splitlines()[0]
+    ref, got = read_capture(cut), read_capture(back)
+    assert got.frames == ref.frames == 60
+    err = A.mesh_error(fapstream.load_bank(str(avatar)), ref, got)
+    assert err.motion > 0 and err.ratio <= 0.06, err.ratio
