@@ -40,6 +40,10 @@ nodes, meshes and primitives, so its animation binds to the avatar's by node ind
 **The avatar file must be the bank's**: it is read again (:func:`check_avatar_source`) and must give the same
 vertices, primitives, target names and entry shapes as the bank holds; a moved, missing or edited file is one
 line naming it. Bank entries with region-split weights cannot be one target weight each and are refused.
+
+**One frame at a time** (the live viewer, :mod:`fapstream.live`): :func:`target_mix` is the same mapping from entry
+weights to each mesh's own targets as one matrix a mesh, :class:`AvatarPoser` the same bone poses for one frame's
+angles, and :func:`avatar_glb` a ``.gltf`` avatar packed as one ``.glb`` (buffers and image files in its BIN chunk).
 """
 
 from __future__ import annotations
@@ -49,6 +53,7 @@ import json
 import logging
 import os
 import struct
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -208,9 +213,9 @@ def _target_keys(doc: dict, m: int, vrm: dict) -> list[set[str]]:
     return out
 
 
-def _mesh_weights(doc: dict, meta: dict, bank: Bank, weights: np.ndarray) -> dict[int, np.ndarray]:
-    """mesh -> (F, its targets) float32 weights: the face's from the bank's entries, the other rig meshes' from
-    the face targets they join; meshes no weight moves are left out."""
+def _target_sources(doc: dict, meta: dict, bank: Bank) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """What moves each target: the face's (K, its targets) mix of the bank's entries, and for each other rig mesh
+    whose targets join face targets by name, (its targets,) the face target each one copies (-1: none)."""
     face = meta["face_mesh"]
     table = meta["targets"]
     n_face = len(_l(_d(_l(doc["meshes"][face].get("primitives"))[0]).get("targets")))
@@ -226,8 +231,7 @@ def _mesh_weights(doc: dict, meta: dict, bank: Bank, weights: np.ndarray) -> dic
                 raise BankError(f"{meta['source']}: bank {short_repr(bank.name)} entry {short_repr(label)} moves "
                                 f"target {short_repr(target)}, which the face mesh does not have")
             mix[k, index[target]] += w
-    face_w = (np.asarray(weights, np.float64) @ mix).astype(np.float32)  # (F, targets)
-    out = {face: face_w}
+    copies = {}
     keys = [{row["name"]} | ({row["canonical"]} if row.get("canonical") else set()) for row in table]
     vrm = _vrm_binds(doc)
     for m in dict.fromkeys(p["mesh"] for p in meta["primitives"]):
@@ -241,11 +245,32 @@ def _mesh_weights(doc: dict, meta: dict, bank: Bank, weights: np.ndarray) -> dic
             raise BankError(f"{meta['source']}: mesh {m}: its targets do not join the face's as they did when bank "
                             f"{short_repr(bank.name)} was built")
         if carried:
-            w = np.zeros((len(face_w), len(own)), np.float32)
-            for s, r in pairs:
-                if r is not None:
-                    w[:, s] = face_w[:, table[r]["index"]]
-            out[m] = w
+            copies[m] = np.array([table[r]["index"] if r is not None else -1 for _, r in pairs], np.int64)
+    return mix, copies
+
+
+def _mesh_weights(doc: dict, meta: dict, bank: Bank, weights: np.ndarray) -> dict[int, np.ndarray]:
+    """mesh -> (F, its targets) float32 weights: the face's from the bank's entries, the other rig meshes' from
+    the face targets they join; meshes no weight moves are left out."""
+    mix, copies = _target_sources(doc, meta, bank)
+    face_w = (np.asarray(weights, np.float64) @ mix).astype(np.float32)  # (F, targets)
+    out = {meta["face_mesh"]: face_w}
+    for m, cols in copies.items():
+        w = np.zeros((len(face_w), len(cols)), np.float32)
+        w[:, cols >= 0] = face_w[:, cols[cols >= 0]]
+        out[m] = w
+    return out
+
+
+def target_mix(doc: dict, bank: Bank) -> dict[int, np.ndarray]:
+    """mesh -> (K, its targets) the linear map from ``bank``'s entry weights to the weights of that mesh's own morph
+    targets in the avatar file ``doc`` (the bank's): what :func:`write_avatar_clip` animates, as one matrix a mesh
+    (the face's, and each other rig mesh whose targets join the face's)."""
+    meta = avatar_meta(bank)
+    mix, copies = _target_sources(doc, meta, bank)
+    out = {meta["face_mesh"]: mix}
+    for m, cols in copies.items():
+        out[m] = np.where(cols >= 0, mix[:, np.maximum(cols, 0)], 0.0)
     return out
 
 
@@ -322,9 +347,18 @@ class _Nodes:
 
 def _driven(doc: dict, meta: dict, bank: Bank, nodes: _Nodes, anim) -> dict[int, dict]:
     """node -> {"head": bool, "eye": side or None}: the nodes the clip turns (see the module docstring)."""
+    eyes = {side: bool(np.any(anim.eyes[:, row]) or np.any(anim.thrust[:, row]))
+            for row, side in enumerate(EYE_SIDES)}
+    return _driven_nodes(doc, meta, bank, nodes, bool(np.any(anim.head)), eyes)
+
+
+def _driven_nodes(doc: dict, meta: dict, bank: Bank, nodes: _Nodes, head: bool, eyes: dict[str, bool]
+                  ) -> dict[int, dict]:
+    """node -> {"head": bool, "eye": side or None}: the nodes turned when the head turns (``head``) and each eye
+    turns or thrusts (``eyes``, side -> bool)."""
     bones = _d(meta.get("bones"))
     out: dict[int, dict] = {}
-    if np.any(anim.head):
+    if head:
         if "head" in bones:
             out[bones["head"]["node"]] = {"head": True, "eye": None}
         else:
@@ -332,19 +366,18 @@ def _driven(doc: dict, meta: dict, bank: Bank, nodes: _Nodes, anim) -> dict[int,
             log.info("%s: no head bone: the head rotation turns node(s) %s about the pivot", meta["source"],
                      ", ".join(map(str, out)))
     heads = set(out)
-    for row, side in enumerate(EYE_SIDES):
+    for side in EYE_SIDES:
         if side not in bank.eye_vertices:
             continue
-        moves = bool(np.any(anim.eyes[:, row]) or np.any(anim.thrust[:, row]))
         bone = bones.get(EYE_ROLES[side])
         if bone is None:
-            if moves:
-                log.warning("%s: no %s bone: the eye turns of this clip are not in its animation", meta["source"],
+            if eyes.get(side):
+                log.warning("%s: no %s bone: the eye turns are left out (the eye stays still)", meta["source"],
                             EYE_ROLES[side])
             continue
         k = bone["node"]
         # a still eye is driven too when no turning head node carries it (the player's head turn moves it)
-        if moves or (heads and k not in heads and not heads & set(nodes.ancestors(k))):
+        if eyes.get(side) or (heads and k not in heads and not heads & set(nodes.ancestors(k))):
             out.setdefault(k, {"head": False, "eye": None})["eye"] = side
     return out
 
@@ -421,6 +454,112 @@ def _poses(nodes: _Nodes, motions: dict, size: float, source: str, names) -> dic
         if np.abs(pose["translation"] - rest_trs[k][0]).max() <= STILL * size / scale:
             pose["translation"] = None
     return out
+
+
+class AvatarPoser:
+    """An avatar bank's file driven one frame at a time, as :func:`write_avatar_clip` drives it (the live viewer's):
+    :attr:`mix` (mesh -> (K, its targets): :func:`target_mix`), :attr:`nodes` (the nodes a head or eye turn moves:
+    the head and eye bones, or the rig's top-level nodes without a head bone) and :meth:`pose` (their local
+    transforms for one frame's FAP angles). The file is checked to be the bank's (:func:`check_avatar_source`)."""
+
+    def __init__(self, bank: Bank, document=None):
+        meta = avatar_meta(bank)
+        if meta is None:
+            raise ConfigError(f"bank {short_repr(bank.name)} was not built from a glTF or VRM avatar file")
+        g = document if document is not None else check_avatar_source(bank)
+        self.bank, self.source = bank, g.path
+        self.rig_to_file = np.asarray(meta["rig_to_file"], float)
+        self.mix = target_mix(g.doc, bank)
+        self._tree = _Nodes(g.doc, g.path)
+        self._size = _face_size(bank, meta)
+        self._names = [n.get("name", "") for n in g.doc.get("nodes", [])]
+        self._driven = _driven_nodes(g.doc, meta, bank, self._tree, True, {side: True for side in EYE_SIDES})
+        self.nodes = tuple(self._driven)
+
+    def pose(self, head, eyes, thrust) -> dict[int, tuple[np.ndarray, np.ndarray | None]]:
+        """node -> (rotation xyzw, translation or None where it stays at rest) of :attr:`nodes` in one frame: head
+        (3,) pitch, yaw, roll; eyes (2, 2) [left, right] x [yaw, pitch]; thrust (2,), as the player's FAP angles."""
+        if not self._driven:
+            return {}
+        frame = _Frame(np.asarray(head, float).reshape(1, 3), np.asarray(eyes, float).reshape(1, 2, 2),
+                       np.asarray(thrust, float).reshape(1, 2))
+        motions = _motions(self.bank, frame, self.rig_to_file, self._driven)
+        poses = _poses(self._tree, motions, self._size, self.source, self._names)
+        return {k: (p["rotation"][0], None if p["translation"] is None else p["translation"][0])
+                for k, p in poses.items()}
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """One frame's FAP angles, shaped as an animation's (frames first)."""
+
+    head: np.ndarray
+    eyes: np.ndarray
+    thrust: np.ndarray
+
+
+def avatar_glb(path: str | os.PathLike) -> bytes:
+    """The ``.gltf`` avatar at ``path`` as one ``.glb`` (what a viewer loads from one address): its JSON unchanged but
+    for its buffers packed into the BIN chunk (:func:`_one_buffer`) and its image files put in buffer views; BankError
+    naming the file or the missing part. A ``.glb`` or ``.vrm`` file is already one: its own bytes."""
+    from ..importers.avatar import GltfDocument
+
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise BankError(f"{path}: no such avatar file")
+    g = GltfDocument(path)
+    if g.bin is not None:
+        with open(path, "rb") as fh:
+            return fh.read()
+    doc = copy.deepcopy(g.doc)
+    pieces = _one_buffer(g, doc)
+    size = doc["buffers"][0]["byteLength"]
+    for i, image in enumerate(_l(doc.get("images"))):
+        uri = _d(image).get("uri")
+        if not isinstance(uri, str) or uri.startswith("data:"):
+            continue
+        data = _image_file(path, i, uri)
+        pad = (-size) % 4
+        pieces.append(b"\0" * pad)
+        doc.setdefault("bufferViews", []).append({"buffer": 0, "byteOffset": size + pad, "byteLength": len(data)})
+        pieces.append(data)
+        size += pad + len(data)
+        image.pop("uri")
+        image["bufferView"] = len(doc["bufferViews"]) - 1
+        image.setdefault("mimeType", _image_type(path, i, data))
+    doc["buffers"][0]["byteLength"] = size
+    try:
+        text = json.dumps(doc, separators=(",", ":"), allow_nan=False)
+    except ValueError:
+        raise BankError(f"{path}: its JSON holds NaN or Infinity numbers, which a .glb cannot hold") from None
+    return b"".join(_glb_parts(text, pieces, size))
+
+
+_IMAGE_MAGIC = ((b"\x89PNG", "image/png"), (b"\xff\xd8\xff", "image/jpeg"), (b"RIFF", "image/webp"),
+                (b"\xabKTX 20", "image/ktx2"))
+
+
+def _image_type(path: str, i: int, data: bytes) -> str:
+    """The MIME type of image ``i``'s bytes, from their first bytes; BankError for a format glTF does not name."""
+    for magic, kind in _IMAGE_MAGIC:
+        if data.startswith(magic) and (kind != "image/webp" or data[8:12] == b"WEBP"):
+            return kind
+    raise BankError(f"{path}: image {i}: its file starts {data[:8]!r}, not a PNG, JPEG, WebP or KTX2 image")
+
+
+def _image_file(path: str, i: int, uri: str) -> bytes:
+    """The bytes of image ``i``'s file ``uri``, relative to the glTF file at ``path`` (nothing outside that)."""
+    import urllib.parse
+
+    parsed = urllib.parse.urlsplit(uri)
+    rel = urllib.parse.unquote(parsed.path)
+    if parsed.scheme or parsed.netloc or os.path.isabs(rel):
+        raise BankError(f"{path}: image {i}: uri {short_repr(uri)}: expected a relative file path or a data: URI")
+    file = os.path.join(os.path.dirname(path), rel)
+    if not os.path.isfile(file):
+        raise BankError(f"{path}: image {i}: its file {short_repr(uri)} is missing (looked for {file})")
+    with open(file, "rb") as fh:
+        return fh.read()
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -589,16 +728,9 @@ def _write(path: str, doc: dict, chunks: list[bytes], size: int) -> int:
         raise BankError(f"{path}: the avatar's JSON holds NaN or Infinity numbers, which a glTF file cannot "
                         "hold") from None
     if glb:
-        data = text.encode("utf-8")
-        data += b" " * ((-len(data)) % 4)
-        binary = size + (-size) % 4
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            fh.write(struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(data) + 8 + binary))
-            fh.write(struct.pack("<I4s", len(data), b"JSON") + data)
-            fh.write(struct.pack("<I4s", binary, b"BIN\0"))
-            for c in chunks:
-                fh.write(c)
-            fh.write(b"\0" * (binary - size))
+            for part in _glb_parts(text, chunks, size):
+                fh.write(part)
         return os.path.getsize(path)
     with atomic_paths(bin_path, path) as (tmp_bin, tmp_json):  # the .gltf replaced last: it names the buffer
         with open(tmp_bin, "wb") as fh:
@@ -607,3 +739,15 @@ def _write(path: str, doc: dict, chunks: list[bytes], size: int) -> int:
         with open(tmp_json, "w", encoding="utf-8") as fh:
             fh.write(text)
     return os.path.getsize(path) + size
+
+
+def _glb_parts(text: str, chunks: list[bytes], size: int):
+    """The pieces of a ``.glb`` in order: header, JSON chunk ``text``, BIN chunk of ``chunks`` (``size`` bytes)."""
+    data = text.encode("utf-8")
+    data += b" " * ((-len(data)) % 4)
+    binary = size + (-size) % 4
+    yield struct.pack("<4sII", b"glTF", 2, 12 + 8 + len(data) + 8 + binary)
+    yield struct.pack("<I4s", len(data), b"JSON") + data
+    yield struct.pack("<I4s", binary, b"BIN\0")
+    yield from chunks
+    yield b"\0" * (binary - size)

@@ -1,6 +1,7 @@
 """Live: FAP frames solved as they arrive and sent to browser viewers (``fapplay serve``).
 
-- :mod:`.solving`: one frame at a time through the player's solver, warm-started, into the message viewers get;
+- :mod:`.solving`: one frame at a time through the player's solver, warm-started, into the message viewers get
+  (an avatar bank's: its own targets and bones; ARKit-52 weights for viewers that ask);
 - :mod:`.pacing`: frames released at their stream times (a burst plays at its frame rate, a real-time
   sender passes straight through), with a bounded queue that pushes back on a sender that runs ahead;
 - :mod:`.record`: what was played, as a regular-rate ``.fap`` (and a video or glTF rendered from it);
@@ -11,5 +12,5 @@
 - ``web/``: the viewer (plain ES modules) and the three.js files it imports, vendored with their licence.
 
 May import: :mod:`fapstream.errors`, ``util``, ``mpeg4``, ``face``, ``bank``, ``solvers``, ``gltf``,
-``pipeline``.
+``pipeline``, ``arkit``.
 """

@@ -1,14 +1,17 @@
 """The live server: HTTP and WebSocket on one port (aiohttp).
 
 Routes: ``GET /`` the viewer page, ``/static/...`` its scripts and three.js, ``GET /bank.glb`` the bank
-(:func:`fapstream.gltf.writer.write_gltf`, the targets the solver animates), ``GET /stats`` JSON figures,
-WebSocket ``/ws`` for viewers (see :mod:`.solving` for the messages) and WebSocket ``/ingest`` for
-senders (``.fap`` text: an optional header line, then a mask line and a value line per frame; any
-number of lines per message). A malformed line gets ``{"type": "error", "line": N, "message": ...}``
-back and the stream goes on with the next frame. A sender may also hand the viewers its sound: a text
-message ``{"type": "audio", "frame": N}`` then one binary message, a WAV file that starts playing at the
-sender's frame N; viewers get ``{"type": "audio", "id", "source_frame": N, "fps", "format": "wav", "bytes"}``
-then the same bytes.
+(:func:`fapstream.gltf.writer.write_gltf`, the targets the solver animates; for a bank built from a glTF or VRM
+avatar, that file itself, read when asked: a ``.gltf`` packed as one ``.glb`` by
+:func:`fapstream.gltf.avatar.avatar_glb`; a file gone or changed since the server started is a one-line 404 or 409
+and nothing else stops), ``GET /stats`` JSON figures, WebSocket ``/ws`` for viewers (see :mod:`.solving` for the
+messages; ``/ws?weights=arkit`` adds ARKit-52 weights to the hello and every frame, :class:`.solving.ArkitFeed`,
+any other ``weights`` value is a 400) and WebSocket ``/ingest`` for senders (``.fap`` text: an optional header
+line, then a mask line and a value line per frame; any number of lines per message). A malformed line gets
+``{"type": "error", "line": N, "message": ...}`` back and the stream goes on with the next frame. A sender may
+also hand the viewers its sound: a text message ``{"type": "audio", "frame": N}`` then one binary message, a WAV
+file that starts playing at the sender's frame N; viewers get ``{"type": "audio", "id", "source_frame": N, "fps",
+"format": "wav", "bytes"}`` then the same bytes.
 
 Safety: the server binds 127.0.0.1 unless told otherwise, and a non-loopback bind needs a token, which
 every request but the static files must then carry (``?token=...`` or the ``X-Fapstream-Token`` header).
@@ -40,13 +43,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from ..errors import ConfigError, FapFormatError
+from ..errors import BankError, ConfigError, FapFormatError, FapstreamError
 from ..mpeg4.fapfile import FrameFeed
 from ..util.checks import number
 from ..util.optional import optional, require
 from ..util.text import one_line
 from .pacing import QUEUE_FRAMES, Pacer, SourceGone
-from .solving import LiveSolver
+from .solving import ArkitFeed, LiveSolver
 
 FEATURE = "the live server"
 # an optional part (pip install 'fapstream[live]'): a stand-in raising MissingDependency when aiohttp is absent
@@ -64,6 +67,7 @@ WILDCARD = ("0.0.0.0", "::", "")
 WS_PATHS = ("/ws", "/ingest")
 LATENCY_WINDOW = 100_000  # frames the latency figures are taken over
 REPLY_CHARS = 1000  # an error reply's message is one line cut there (a bad line may quote 64 KiB of tokens)
+WEIGHTS_KINDS = ("arkit",)  # what a viewer may ask for with /ws?weights=KIND besides the bank's own weights
 
 
 def require_aiohttp(feature: str = FEATURE) -> None:
@@ -209,8 +213,9 @@ class Viewer:
     written straight to its socket, the frame built once for every viewer: a hundred viewers then cost a
     hundred writes, not a hundred task switches and encodings. Any other goes through the mailbox."""
 
-    def __init__(self, ws, number: int, transport=None):
+    def __init__(self, ws, number: int, transport=None, arkit: bool = False):
         self.ws = ws
+        self.arkit = arkit  # it asked for ARKit weights (/ws?weights=arkit): it gets the frames that carry them
         self.transport = transport  # the socket under ws (its viewers' WebSocket is uncompressed)
         self._sending = False
         self.number = number
@@ -259,9 +264,15 @@ class Viewer:
 class LiveServer:
     """The server of one live session: a solver, the bank asset, viewers, senders, an optional recorder."""
 
-    def __init__(self, live: LiveSolver, glb_path: str, config: ServeConfig | None = None, recorder=None):
+    def __init__(self, live: LiveSolver, glb_path: str | None, config: ServeConfig | None = None, recorder=None,
+                 arkit: ArkitFeed | None = None):
         self.live = live
-        self.glb_path = glb_path
+        self.glb_path = glb_path  # the bank's .glb (unused for an avatar bank: its file is served)
+        self.avatar_file = _file_identity(live.avatar.source) if live.avatar is not None else None
+        self.arkit = arkit if arkit is not None else ArkitFeed(live)
+        self._arkit_build = None  # the future of the fitted mapping's solver being built, once a viewer asked
+        self._hello_arkit: str | None = None
+        self.latest_arkit: tuple[int, bytes] | None = None  # (frame count, the newest frame message with ARKit weights)
         self.config = (config or ServeConfig()).check()
         self.recorder = recorder
         self.viewers: set[Viewer] = set()
@@ -293,8 +304,20 @@ class LiveServer:
         self.latest = data
         self.latency.append(lat)
         wire = text_frame(data)
+        adata = awire = None
+        if any(v.arkit for v in self.viewers) and self.arkit.ready:
+            msg["arkit"] = self.arkit.frame(frame, now - self._t0)
+            msg["latency_ms"] = round((time.perf_counter() - arrival) * 1e3, 3)
+            adata = json.dumps(msg, separators=(",", ":")).encode()
+            self.latest_arkit = (self.live.count, adata)
+            awire = text_frame(adata)
+        else:
+            self.arkit.skip(frame)
         for v in self.viewers:
-            v.offer(data, source, wire)
+            if v.arkit:
+                v.offer(adata, source, awire)
+            else:
+                v.offer(data, source, wire)
         if self.recorder is not None:
             self.recorder.add(frame)
 
@@ -430,10 +453,47 @@ class LiveServer:
         return web.FileResponse(WEB_DIR / "index.html", headers={"Cache-Control": "no-store"})
 
     async def _bank(self, request):
-        return web.FileResponse(self.glb_path, headers={"Content-Type": "model/gltf-binary"})
+        if self.live.avatar is None:
+            return web.FileResponse(self.glb_path, headers={"Content-Type": "model/gltf-binary"})
+        source = self.live.avatar.source
+        now = _file_identity(source)
+        if now is None:
+            raise self._bank_refused(web.HTTPNotFound, f"{source}: no such avatar file (it was there when the server "
+                                                         "started: moved or deleted?)")
+        if now != self.avatar_file:
+            raise self._bank_refused(web.HTTPConflict, f"{source}: the avatar file changed since the server started, "
+                                                         "and the frames drive the targets it had then; restart the "
+                                                         "server to serve it")
+        if not source.lower().endswith(".gltf"):
+            return web.FileResponse(source, headers={"Content-Type": "model/gltf-binary"})
+        from ..gltf.avatar import avatar_glb
+
+        try:  # its buffers and images packed as one .glb
+            data = await asyncio.get_running_loop().run_in_executor(None, avatar_glb, source)
+        except (BankError, OSError) as e:  # a part of it gone (its .bin, an image)
+            raise self._bank_refused(web.HTTPNotFound, str(e)) from None
+        return web.Response(body=data, content_type="model/gltf-binary")
+
+    def _bank_refused(self, kind, message: str):
+        """The answer of kind ``kind`` (an aiohttp HTTP error) to /bank.glb: one line, logged; the server goes on."""
+        self.errors += 1
+        message = one_line(message, REPLY_CHARS)
+        log.warning("/bank.glb: %s", message)
+        return kind(text=f"fapstream: {message}\n")
 
     async def _stats(self, request):
         return web.json_response(self.stats())
+
+    async def _arkit_hello(self) -> str:
+        """The hello of a viewer that asked for ARKit weights, once the feed can answer (the fitted mapping's solver
+        is built off the loop when the first such viewer comes; a failure is raised to every one)."""
+        if not self.arkit.ready:
+            if self._arkit_build is None:
+                self._arkit_build = asyncio.get_running_loop().run_in_executor(None, self.arkit.prepare)
+            await asyncio.shield(self._arkit_build)
+        if self._hello_arkit is None:
+            self._hello_arkit = json.dumps(dict(self.live.hello(), arkit=self.arkit.hello()), separators=(",", ":"))
+        return self._hello_arkit
 
     async def _viewer(self, request):
         if self.closing:
@@ -441,18 +501,37 @@ class LiveServer:
         if len(self.viewers) >= self.config.max_viewers:
             raise web.HTTPServiceUnavailable(text=f"fapstream: {self.config.max_viewers} viewers already watch "
                                                   "(the max_viewers limit)\n")
+        kind = request.query.get("weights")
+        if kind is not None and kind not in WEIGHTS_KINDS:
+            raise web.HTTPBadRequest(text=f"fapstream: weights={one_line(kind)[:40]!r}: expected weights=arkit "
+                                          "(ARKit-52 weights in every frame) or no weights parameter\n")
         ws = self._websocket(VIEWER_MESSAGE, compress=False)
         await ws.prepare(request)
         self._numbers += 1
-        viewer = Viewer(ws, self._numbers, request.transport)
+        viewer = Viewer(ws, self._numbers, request.transport, arkit=kind == "arkit")
         self.sockets.add(ws)
         task = None
         try:
-            await ws.send_str(self._hello)
+            if viewer.arkit:
+                try:
+                    hello = await self._arkit_hello()
+                except FapstreamError as e:
+                    self.errors += 1
+                    log.warning("ARKit weights: %s", one_line(str(e)))
+                    await ws.send_json({"type": "error", "line": None,
+                                        "message": f"ARKit weights: {one_line(str(e), REPLY_CHARS)}"})
+                    await ws.close(code=1011, message=b"no ARKit weights")
+                    return ws
+            else:
+                hello = self._hello
+            await ws.send_str(hello)
             self.viewers.add(viewer)  # frames after the hello
             if self.latest_audio is not None:
                 viewer.offer_audio(*self.latest_audio)
-            if self.latest is not None:
+            if viewer.arkit:
+                if self.latest_arkit is not None and self.latest_arkit[0] == self.live.count:
+                    viewer.offer(self.latest_arkit[1])
+            elif self.latest is not None:
                 viewer.offer(self.latest)
             task = asyncio.get_running_loop().create_task(viewer.run())
             async for _ in ws:  # viewers only listen; reading keeps the close handshake and heartbeats working
@@ -553,6 +632,15 @@ class LiveServer:
             # a sender that sent a burst and left cleanly still gets its frames played
             await self.play_out(pacer, clean)
         return ws
+
+
+def _file_identity(path: str) -> tuple[int, int] | None:
+    """(size, modification time in ns) of the file at ``path``, or None when there is none."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_size, st.st_mtime_ns) if os.path.isfile(path) else None
 
 
 def _rss_now_mb() -> float | None:

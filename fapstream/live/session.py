@@ -1,6 +1,7 @@
 """One live session from start to Ctrl-C: check everything, serve, record, clean up (``fapplay serve``).
 
-Before the port opens: the source file, the options, the bank, and that the recording (with its side files)
+Before the port opens: the source file, the options, the bank (an avatar bank's file read again: the one it was built
+from, :class:`~fapstream.gltf.avatar.AvatarPoser`), and that the recording (with its side files)
 is neither the source nor another file the session reads. On SIGINT/SIGTERM: the sources stop, every socket
 is closed with a short timeout, the listener is given at most ``SHUTDOWN_TIMEOUT`` for what is left, and the
 recording is written from every frame played.
@@ -26,7 +27,7 @@ from ..util.paths import check_distinct
 from ..util.text import one_line
 from .record import Recorder
 from .server import LiveServer, ServeConfig, require_aiohttp, web
-from .solving import LiveSolver
+from .solving import ArkitFeed, LiveSolver
 from .sources import Source, play_file, read_stdin, serve_tcp
 
 log = logging.getLogger("fapstream.live")
@@ -70,9 +71,11 @@ def serve(source: str | None, options: PlayOptions | None = None, config: ServeC
     live = LiveSolver(bank, solver, opts.masked, used, fps)
     with temporary_run_folder("serve") as tmp:
         recorder = Recorder(record, tmp, fps, opts) if record else None
-        glb = os.path.join(tmp, "bank.glb")
-        write_gltf(glb, live.bank, layout=live.layout.layout, extras={"bank_spec": opts.bank, "live": True})
-        server = LiveServer(live, glb, config, recorder)
+        glb = None  # an avatar bank's viewers load its own file
+        if live.avatar is None:
+            glb = os.path.join(tmp, "bank.glb")
+            write_gltf(glb, live.bank, layout=live.layout.layout, extras={"bank_spec": opts.bank, "live": True})
+        server = LiveServer(live, glb, config, recorder, ArkitFeed(live, seed=opts.seed))
         try:
             asyncio.run(_run(server, src, loop, opts.strict, on_ready, stop, stdin))
         finally:

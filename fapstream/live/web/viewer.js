@@ -3,9 +3,14 @@
 // Each `frame` message replaces the one before it; the drawing loop applies only the newest, so a viewer
 // that falls behind (a busy tab, a slow GPU) jumps to the present instead of playing a backlog.
 //
+// An avatar bank (the hello has `avatar`): /bank.glb is the user's own file, shown whole; the frames drive its
+// own morph targets (each a mix of the bank's entry weights, as the hello says) and turn its head and eye
+// nodes. The file's world is turned into the rig's axes (the face looks +z), so the camera frames it as any face.
+//
 // URL parameters: token=SECRET (passed on to /bank.glb and /ws), bg=RRGGBB (background, default 292b30),
 // w=&h= (a fixed canvas size in pixels, pixel ratio 1; default: fill the window), overlay=0 (no panel),
-// aa=0 (no antialiasing: hard edges like fapstream's renderer at msaa 0, and cheaper on software GL).
+// aa=0 (no antialiasing: hard edges like fapstream's renderer at msaa 0, and cheaper on software GL),
+// weights=arkit (passed on to /ws: frames carry ARKit-52 weights too, the newest in window.fapstream.arkit).
 //
 // For tests and scripts: window.fapstream = { frame, ready, setCamera(pose, yfov, aspect, near, far), ... }
 // (see `api` below).
@@ -20,6 +25,9 @@ const token = query.get("token");
 
 const api = {
   frame: -1, // the frame number last drawn (frame.frame), -1 before the first
+  sourceFrame: -1, // that frame's source_frame (the sender's number)
+  arkit: null, // the newest frame's ARKit weights and angles (with ?weights=arkit), else null
+  morphs, // () => { glTF mesh index: { names, influences } } of an avatar's driven meshes, by target ({} for a bank)
   ready: false, // the .glb is in the scene and the server's hello has arrived
   error: null, // why the page cannot show the face, if it cannot
   received: 0, // frame messages received
@@ -224,10 +232,24 @@ function setCamera(pose, yfov, aspect, near, far) {
 const morphMeshes = []; // every mesh with morph targets (one once mergeParts has merged the parts)
 const bones = new Map(); // joint name (as the file spells it) -> { bone, rest quaternion, rest position }
 const boneNames = new Map(); // Bone -> the file's node name
-let glbLoaded = false;
+const avatarMeshes = []; // an avatar's: { mesh, index: its glTF mesh, mix: per target [[entry, weight], ...] }
+const avatarNodes = new Map(); // an avatar's: glTF node index (text) -> { node, rest quaternion, rest position }
+let loaded = null; // the parsed .glb, put in the scene once the hello says what it is
+let shown = false; // it is in the scene
 
 async function loadFace() {
-  const gltf = await new GLTFLoader().loadAsync(serverUrl("bank.glb"));
+  // fetched here, not by GLTFLoader, so a refusal's one line (a vanished avatar file) reaches the page
+  const response = await fetch(serverUrl("bank.glb"));
+  if (!response.ok) {
+    const text = (await response.text()).trim().replace(/^fapstream: /, "");
+    throw new Error(`${text || response.statusText} (HTTP ${response.status})`);
+  }
+  loaded = await new GLTFLoader().parseAsync(await response.arrayBuffer(), "");
+  checkReady();
+}
+
+// The bank's own .glb (write_gltf): one skinned face, its parts merged, its joints by name.
+function setupBank(gltf) {
   const nodes = gltf.parser.json.nodes || [];
   let parts = [];
   gltf.scene.traverse((obj) => {
@@ -251,9 +273,54 @@ async function loadFace() {
   scene.add(gltf.scene);
   gltf.scene.updateMatrixWorld(true);
   framing = framedPoints(parts);
-  frameCamera();
-  glbLoaded = true;
-  checkReady();
+}
+
+// A user's avatar file: every mesh of it shown; the meshes hello.avatar.meshes names (by glTF mesh index) get
+// their targets' weights, the nodes hello.avatar.nodes names (by glTF node index) their rotations. Framed on the
+// hello's points (the server's: what follows the head, as fapstream's renderer frames it; a skinned file's
+// vertices are not where its attributes say until skinned).
+function setupAvatar(gltf, avatar) {
+  const root = new THREE.Group(); // the file's world in the rig's axes
+  root.matrixAutoUpdate = false;
+  root.matrix.set(...avatar.to_rig); // row-major, as Matrix4.set takes it
+  root.add(gltf.scene);
+  const wanted = new Set(avatar.nodes.map(String));
+  gltf.scene.traverse((obj) => {
+    const assoc = gltf.parser.associations.get(obj) || {};
+    const mix = assoc.meshes !== undefined ? avatar.meshes[String(assoc.meshes)] : undefined;
+    if (obj.isMesh && obj.morphTargetInfluences && mix) {
+      obj.frustumCulled = false;
+      avatarMeshes.push({ mesh: obj, index: String(assoc.meshes), mix });
+    }
+    const k = assoc.nodes !== undefined ? String(assoc.nodes) : null;
+    if (k !== null && wanted.has(k) && !avatarNodes.has(k)) {
+      avatarNodes.set(k, { node: obj, quaternion: obj.quaternion.clone(), position: obj.position.clone() });
+    }
+  });
+  scene.add(root);
+  root.updateMatrixWorld(true);
+  const everything = new THREE.Box3().setFromObject(root);
+  const points = avatar.frame.flat();
+  const p = new THREE.Vector3();
+  for (let i = 0; i < points.length; i += 3) everything.expandByPoint(p.set(points[i], points[i + 1], points[i + 2]));
+  framing = [points, everything];
+  const missing = Object.keys(avatar.meshes).filter((m) => !avatarMeshes.some((e) => e.index === m));
+  const lost = [...wanted].filter((k) => !avatarNodes.has(k));
+  if (missing.length || lost.length) {
+    showMessage(`bank.glb lacks mesh(es) [${missing.join(", ")}] or node(s) [${lost.join(", ")}] the server drives: `
+      + "reload the page");
+  }
+}
+
+function morphs() {
+  const out = {};
+  for (const { mesh, index } of avatarMeshes) {
+    if (out[index]) continue; // a mesh's primitives share its targets and weights
+    const names = [];
+    for (const [name, t] of Object.entries(mesh.morphTargetDictionary || {})) names[t] = name;
+    out[index] = { names, influences: mesh.morphTargetInfluences.slice() };
+  }
+  return out;
 }
 
 // -- the stream ---------------------------------------------------------------------------------------
@@ -265,18 +332,50 @@ const arrivals = []; // performance.now() of the frames of the last second, for 
 let firstArrival = null; // of this connection
 
 function checkReady() {
-  if (!glbLoaded || !hello) return;
-  const n = morphMeshes.length ? morphMeshes[0].morphTargetInfluences.length : 0;
-  if (n !== hello.targets.length) {
-    showMessage(`the server animates ${hello.targets.length} morph targets, bank.glb has ${n}: reload the page`);
+  if (!loaded || !hello) return;
+  if (!shown) { // the first hello says how to show the file (a reconnect's hello finds it shown)
+    if (hello.avatar) setupAvatar(loaded, hello.avatar);
+    else setupBank(loaded);
+    shown = true;
+    if (!cameraFixed) frameCamera(); // setCamera() may come first
   }
-  const missing = hello.joints.filter((name) => !bones.has(name));
-  if (missing.length) showMessage(`bank.glb has no joint ${missing.join(", ")}`);
+  if (!hello.avatar) {
+    const n = morphMeshes.length ? morphMeshes[0].morphTargetInfluences.length : 0;
+    if (n !== hello.targets.length) {
+      showMessage(`the server animates ${hello.targets.length} morph targets, bank.glb has ${n}: reload the page`);
+    }
+    const missing = hello.joints.filter((name) => !bones.has(name));
+    if (missing.length) showMessage(`bank.glb has no joint ${missing.join(", ")}`);
+  }
   api.ready = true;
   needsRender = true;
 }
 
+function applyAvatar(msg) {
+  const row = msg.weights[0] || []; // an avatar's solve is whole-face: one row
+  for (const { mesh, mix } of avatarMeshes) {
+    const influences = mesh.morphTargetInfluences;
+    for (let t = 0; t < mix.length && t < influences.length; t++) {
+      let w = 0;
+      for (const [k, c] of mix[t]) w += c * (row[k] || 0);
+      influences[t] = w;
+    }
+  }
+  const rotations = msg.nodes || {};
+  const translations = msg.node_translations || {};
+  for (const [k, n] of avatarNodes) { // a node the message leaves out is at rest
+    const q = rotations[k];
+    if (q) n.node.quaternion.set(q[0], q[1], q[2], q[3]);
+    else n.node.quaternion.copy(n.quaternion);
+    const t = translations[k];
+    if (t) n.node.position.set(t[0], t[1], t[2]);
+    else n.node.position.copy(n.position);
+  }
+}
+
 function applyFrame(msg) {
+  api.arkit = msg.arkit || null;
+  if (hello.avatar) { applyAvatar(msg); return; }
   const { targets } = hello;
   for (let i = 0; i < targets.length; i++) {
     const [k, r] = targets[i];
@@ -302,7 +401,9 @@ function applyFrame(msg) {
 let retryDelay = 500; // ms; doubles on each failed attempt, back to this once a server says hello
 function connect() {
   setState("connecting", "connecting");
-  const ws = new WebSocket(serverUrl("ws", window.location.protocol === "https:" ? "wss:" : "ws:"));
+  const url = new URL(serverUrl("ws", window.location.protocol === "https:" ? "wss:" : "ws:"));
+  if (query.get("weights")) url.searchParams.set("weights", query.get("weights"));
+  const ws = new WebSocket(url.href);
   ws.binaryType = "arraybuffer";
   ws.onmessage = (event) => {
     if (typeof event.data !== "string") { // the bytes of an announced audio clip
@@ -311,6 +412,7 @@ function connect() {
     }
     const msg = JSON.parse(event.data);
     if (msg.type === "audio") { audio.announce(msg); return; }
+    if (msg.type === "error") { showMessage(msg.message); return; }
     if (msg.type === "hello") {
       hello = msg;
       retryDelay = 500;
@@ -381,11 +483,13 @@ setInterval(updateOverlay, 250);
 function tick() {
   requestAnimationFrame(tick);
   let drawn = api.frame;
+  let drawnSource = api.sourceFrame;
   if (api.ready && playing && latest !== null && latest !== applied) {
     applyFrame(latest);
     audio.atFrame(latest, playing);
     applied = latest;
     drawn = latest.frame;
+    drawnSource = latest.source_frame;
     needsRender = true;
   }
   if (controls.enabled) controls.update(); // damping keeps the camera gliding for a moment after a drag
@@ -393,6 +497,7 @@ function tick() {
     renderer.render(scene, camera);
     needsRender = false;
     api.frame = drawn; // only now is the frame on the canvas
+    api.sourceFrame = drawnSource;
   }
 }
 
