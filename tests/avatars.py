@@ -20,7 +20,7 @@ Formats (:func:`write_avatar`): ``glb`` (dense float targets, a node given as a 
 beside it plus a ``data:`` URI buffer; sparse targets; eyes and teeth quantised to normalized shorts under
 KHR_mesh_quantization), ``vrm0`` (faces -Z; names only from ``VRM.blendShapeMaster`` Perfect Sync clips,
 capitalised, plus presets A and Blink; interleaved POSITION/NORMAL) and ``vrm1`` (``VRMC_vrm`` custom
-expressions; the face skinned to Head and Neck with a node transform a reader must ignore). Also
+expressions; the head skinned to Head, its neck easing to Neck, with a node transform a reader must ignore). Also
 :func:`write_cube` (targets on nothing face-like, or no targets).
 
 The truth (:class:`TestAvatar`) is in the rig's coordinates (metres, MPEG-4 axes: x the face's left, y up, z
@@ -504,11 +504,16 @@ def write_avatar(folder: Path, fmt: str, seed: int = 0, name: str | None = None,
                 attrs["NORMAL"] = nrm_acc
             if skinned and mesh == "Face":
                 attrs["JOINTS_0"] = doc.accessor(np.tile(np.array([[0, 1, 0, 0]], np.uint8), (len(local), 1)))
-                attrs["WEIGHTS_0"] = doc.accessor(np.tile(np.array([[0.7, 0.3, 0, 0]], np.float32), (len(local), 1)))
+                # as avatars are skinned: the head whole to Head, the neck easing to Neck toward its base
+                yv = face.neutral[p.ict_ids, 1]
+                y0, y1 = face.neutral[:, 1].min(), face.neutral[:, 1].max()
+                w_head = _smoothstep(((yv - y0) / (y1 - y0) - 0.05) / 0.25).astype(np.float32)
+                attrs["WEIGHTS_0"] = doc.accessor(np.c_[w_head, 1.0 - w_head, np.zeros((len(local), 2))]
+                                                  .astype(np.float32))
             prims.append((attrs, doc.accessor(p.triangles.ravel().astype(idx_type), target=ELEMENT_ARRAY_BUFFER),
                           p.material, [{"POSITION": a} for a in tgt_acc]))
         mesh_index[mesh] = _add_mesh(doc, mesh, prims, [names[n] for n in order], extras=fmt != "vrm0")
-    if skinned:  # the face follows Head and Neck; each inverse bind matrix takes the data frame to the joint's
+    if skinned:  # the face follows Head, its neck Neck; each inverse bind matrix takes the data frame to the joint's
         from pygltflib import Skin
 
         joints = [head, neck]

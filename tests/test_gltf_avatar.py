@@ -295,8 +295,7 @@ def test_head_and_eye_bones_turn_by_the_asked_fap_angles(cases, tmp_path, turn_f
         eyes = np.concatenate([case.bank.eye_vertices[s] for s in "LR"])
         assert err[eyes].max() < REBUILD  # eyes, thrust included: a rigid child of its bone in every format
         full = case.bank.head_follow >= 1
-        if fmt != "vrm1":  # vrm1's face is skinned 0.7 head / 0.3 neck: the file itself shortens the turn
-            assert err[full].max() < REBUILD, err[full].max()
+        assert err[full].max() < REBUILD, err[full].max()  # vrm1 is skinned: the head whole to Head
         print(f"{fmt} frame {f}: file vs exported mesh, fully turned vertices {err[full].max():.2g}, eyes "
               f"{err[eyes].max():.2g}, the easing neck {err.max():.3g} of the face size")
     paths = {(ch["target"]["node"], ch["target"]["path"]) for ch in g.doc["animations"][-1]["channels"]}

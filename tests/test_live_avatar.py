@@ -235,7 +235,7 @@ def _project(cam, points: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fmt", ["glb", "vrm0", "vrm1"])  # vrm0 faces -z; vrm1's face is skinned to Head and Neck
+@pytest.mark.parametrize("fmt", ["glb", "vrm0", "vrm1"])  # vrm0 faces -z; vrm1 is skinned to Head and Neck
 def test_the_viewer_shows_the_avatar_driven_live_by_a_fap_stream(fmt, avatars, tmp_path):
     skip_unless_live_viewer()
     from live_server import running_server
