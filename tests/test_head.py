@@ -67,15 +67,19 @@ def first_hit_part(V, F, part, origin, direction):
 
 
 @pytest.mark.slow
-def test_build_is_deterministic_and_matches_the_cache(rig):
+def test_build_is_deterministic_and_matches_the_cache(rig, tmp_path):
     fresh = head.build_head_rig()
-    assert np.array_equal(fresh.neutral, rig.neutral)
-    assert np.array_equal(fresh.faces, rig.faces)
-    assert np.array_equal(fresh.face_part, rig.face_part)
-    assert fresh.fp == rig.fp
-    assert sorted(fresh.targets) == sorted(rig.targets)
-    for k in rig.targets:
-        assert np.array_equal(fresh.targets[k], rig.targets[k]), k
+    head._save(fresh, str(tmp_path / "rig.npz"))  # noqa: SLF001 - the cache's own round trip
+    for other in (rig, head._load(tmp_path / "rig.npz")):  # noqa: SLF001
+        assert np.array_equal(fresh.neutral, other.neutral)
+        assert np.array_equal(fresh.faces, other.faces)
+        assert np.array_equal(fresh.face_part, other.face_part)
+        assert fresh.fp == other.fp
+        # in the same order: a bank's entries follow it, and the solver's choices with them (a cached rig
+        # with its targets sorted once solved every stream differently from a freshly built one)
+        assert list(fresh.targets) == list(other.targets)
+        for k in other.targets:
+            assert np.array_equal(fresh.targets[k], other.targets[k]), k
 
 
 def test_default_rig_is_shared_and_read_only(rig):

@@ -129,7 +129,7 @@ def build_head_rig() -> Rig:
 
 def _save(rig: Rig, path: str) -> None:
     """Write the rig's arrays as one .npz at ``path`` (the cache helper makes it atomic)."""
-    names = sorted(rig.targets)
+    names = list(rig.targets)  # in the rig's own order: a bank's entries, and so every solve, follow it
     arrays = {
         "neutral": rig.neutral, "faces": rig.faces, "face_part": rig.face_part,
         "target_names": np.array(names), "targets": np.stack([rig.targets[n] for n in names]),
