@@ -463,3 +463,16 @@ def test_an_avatar_bank_names_the_copy_it_was_loaded_from(written, tmp_path, mon
     b = sources.load_bank(str(second))
     assert a.meta["rig_meta"]["source"] == str(first)
     assert b.meta["rig_meta"]["source"] == str(second)
+
+
+def test_an_avatars_head_follow_is_its_own_skin_on_the_head_bone(written, rigs):
+    # the player turns each vertex by the share the file's skin gives the head bone (and the joints below it):
+    # then a head turn lands where the animated file puts it, neck included
+    glb, vrm1 = rigs["glb"], rigs["vrm1"]
+    assert glb.head_follow is not None and np.all(glb.head_follow == 1.0)  # the face mesh hangs off Head
+    f = vrm1.head_follow
+    assert f is not None and f.shape == (vrm1.n_vertices,) and 0.0 <= f.min() and f.max() == 1.0
+    face = np.arange(sum(p["count"] for p in vrm1.meta["primitives"] if p["mesh"] == vrm1.meta["face_mesh"]))
+    y = vrm1.neutral[face, 1]
+    low, high = face[y < np.percentile(y, 3)], face[y > np.percentile(y, 50)]
+    assert f[high].min() == 1.0 and f[low].max() < 0.5  # the head whole, the neck's base mostly on Neck

@@ -296,8 +296,11 @@ def test_head_and_eye_bones_turn_by_the_asked_fap_angles(cases, tmp_path, turn_f
         assert err[eyes].max() < REBUILD  # eyes, thrust included: a rigid child of its bone in every format
         full = case.bank.head_follow >= 1
         assert err[full].max() < REBUILD, err[full].max()  # vrm1 is skinned: the head whole to Head
+        # the neck too: an avatar bank's player follows the file's own skin on its head bone (head_follow), blended
+        # as linear blend skinning blends it (turning by the share of the angle was 1.8e-3 of the face size off)
+        assert err.max() < REBUILD, err.max()
         print(f"{fmt} frame {f}: file vs exported mesh, fully turned vertices {err[full].max():.2g}, eyes "
-              f"{err[eyes].max():.2g}, the easing neck {err.max():.3g} of the face size")
+              f"{err[eyes].max():.2g}, all {err.max():.3g} of the face size")
     paths = {(ch["target"]["node"], ch["target"]["path"]) for ch in g.doc["animations"][-1]["channels"]}
     assert {(bones[r], "rotation") for r in bones} <= paths
 

@@ -46,6 +46,7 @@ class Bank:
     eye_centres: dict[str, np.ndarray] = field(default_factory=dict)  # "L"/"R" -> (3,)
     pivot: np.ndarray | None = None  # (3,) head rotation centre
     skin_vertices: np.ndarray | None = None  # vertex indices where errors are measured
+    follow: np.ndarray | None = None  # (V,) share of a head turn each vertex follows, from the rig (None: neck rule)
     select: dict[str, np.ndarray] = field(default_factory=dict)  # "expression:1".."viseme:14" -> (K,) weights
     recipes: dict[str, dict[str, float]] = field(default_factory=dict)  # label -> {rig target: weight}
     units: str = "cm"
@@ -127,7 +128,10 @@ class Bank:
 
     @property
     def head_follow(self) -> np.ndarray:
-        """(V,) share of a head rotation each vertex follows (1 on the head, easing to 0 down the neck)."""
+        """(V,) share of a head rotation each vertex follows (1 on the head, easing to 0 down the neck; a face whose
+        file says, its own: :attr:`follow`)."""
+        if self.follow is not None:  # the face's own file says (an avatar's skin on its head bone)
+            return self.follow
         cached = self.__dict__.get("_head_follow")
         if cached is None:
             from ..face.pose import neck_weights
@@ -207,6 +211,7 @@ class Bank:
             "pivot": np.full(3, np.nan) if self.pivot is None else np.asarray(self.pivot, float),
             "skin_vertices": (np.arange(self.V) if self.skin_vertices is None
                               else np.asarray(self.skin_vertices, np.int64)),
+            **({} if self.follow is None else {"head_follow": np.asarray(self.follow, np.float64)}),
             "select_keys": np.array(list(self.select), dtype=str),
             "select_weights": np.array([self.select[k] for k in self.select],
                                        np.float64).reshape(len(self.select), self.K),
@@ -299,6 +304,7 @@ class Bank:
             part_names=text("part_names", 1), eye_vertices=eyes, eye_centres=centres,
             pivot=None if np.isnan(pivot).any() else pivot,
             skin_vertices=z.array("skin_vertices", kinds="iu", ndim=1),
+            follow=z.array("head_follow", kinds="f", shape=(V,), finite=True) if "head_follow" in z else None,
             select={k: weights[i] for i, k in enumerate(keys)},
             recipes=extra.get("recipes", {}), units=text("units"), meta=extra.get("meta", {}),
         )
@@ -351,6 +357,10 @@ class Bank:
         for side, idx in self.eye_vertices.items():
             need(idx.size == 0 or (idx.min() >= 0 and idx.max() < V), f"eye {side} vertex index out of range")
             need(np.isfinite(self.eye_centres[side]).all(), f"non-finite eye {side} centre")
+        if self.follow is not None:
+            f = np.asarray(self.follow)
+            need(f.shape == (V,) and bool(np.isfinite(f).all()) and f.min() >= 0 and f.max() <= 1,
+                 f"head_follow must be ({V},) shares in 0..1")
         if self.skin_vertices is not None:
             sv = np.asarray(self.skin_vertices)
             need(sv.size == 0 or (sv.min() >= 0 and sv.max() < V), "skin vertex index out of range")
@@ -408,6 +418,7 @@ def build_bank(rig: Rig, recipes: Recipes | str | None = None, name: str | None 
         eye_centres={k: np.asarray(v, float) for k, v in rig.eye_centres.items()},
         pivot=None if rig.pivot is None else np.asarray(rig.pivot, float),
         skin_vertices=None if rig.skin_vertices is None else np.asarray(rig.skin_vertices),
+        follow=None if rig.head_follow is None else np.asarray(rig.head_follow, np.float64),
         select=select, recipes=recipe_map, units=rig.units,
         meta={"rig": rig.name, "kind": kind, "recipes": RIG if rig_bank else rec.source,
               "rig_meta": _jsonable(rig.meta)},

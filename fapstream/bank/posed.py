@@ -28,5 +28,5 @@ def frame_positions(bank: Bank, weights: np.ndarray, head: np.ndarray | None = N
     if not head.any() and (eyes is None or not eyes.any()):
         return pos.astype(dtype, copy=False)
     pos = apply_pose(pos, bank.head_pivot, head, eyes, bank.eye_vertices, bank.eye_centres,
-                     bank.head_follow if head.any() else None)
+                     bank.head_follow if head.any() else None, linear=bank.follow is not None)
     return pos.astype(dtype, copy=False)

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable
 
+import numpy as np
+
 from ..errors import BankError, ConfigError
 from ..face.rig import Rig
 from ..importers.avatar import AVATAR_SUFFIXES
@@ -233,7 +235,8 @@ def rig_fingerprint(rig: Rig) -> str:
     for side in sorted(rig.eye_vertices):
         parts += [side, rig.eye_vertices[side].tobytes(), rig.eye_centres[side].tobytes()]
     parts += [repr(None if rig.pivot is None else rig.pivot.tolist()), repr(rig.rig_bank),
-              b"" if rig.skin_vertices is None else rig.skin_vertices.tobytes()]
+              b"" if rig.skin_vertices is None else rig.skin_vertices.tobytes(),
+              b"" if rig.head_follow is None else np.asarray(rig.head_follow, np.float64).tobytes()]
     return digest(*parts)
 
 

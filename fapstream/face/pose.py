@@ -84,11 +84,13 @@ def _rotate_partial(points: np.ndarray, axis: np.ndarray, angles: np.ndarray) ->
 
 def apply_pose(positions: np.ndarray, pivot: np.ndarray, head: np.ndarray, eyes: np.ndarray | None = None,
                eye_vertices: dict | None = None, eye_centres: dict | None = None,
-               follow: np.ndarray | None = None) -> np.ndarray:
+               follow: np.ndarray | None = None, linear: bool = False) -> np.ndarray:
     """Rotate eyeballs about their centres, then the head about the pivot; returns new (V, 3).
 
     ``head``: (3,) pitch, yaw, roll; ``eyes``: (2, 2) [left, right] x [yaw, pitch], radians;
-    ``follow``: (V,) share of the head rotation per vertex (:func:`neck_weights`; None = all of it).
+    ``follow``: (V,) share of the head rotation per vertex (:func:`neck_weights`; None = all of it): that share
+    of the angle, or with ``linear`` that share of the way from the unturned to the turned position (as linear
+    blend skinning moves a vertex weighted to a turning and a resting bone: an avatar's own skin).
     """
     out = np.array(positions, dtype=np.float64, copy=True)
     if eyes is not None and eye_vertices:
@@ -104,7 +106,10 @@ def apply_pose(positions: np.ndarray, pivot: np.ndarray, head: np.ndarray, eyes:
         full = follow >= 1.0
         part = (follow > 0.0) & ~full
         out[full] = (out[full] - pivot) @ R.T + pivot
-        if part.any():
+        if part.any() and linear:
+            f = follow[part, None]
+            out[part] = f * ((out[part] - pivot) @ R.T + pivot) + (1.0 - f) * out[part]
+        elif part.any():
             axis, angle = _axis_angle(R)
             out[part] = _rotate_partial(out[part] - pivot, axis, angle * follow[part]) + pivot
     return out

@@ -34,6 +34,9 @@ class Rig:
     eye_vertices: dict[str, np.ndarray] = field(default_factory=dict)  # "L"/"R" -> vertex indices of the eyeball
     eye_centres: dict[str, np.ndarray] = field(default_factory=dict)  # "L"/"R" -> (3,) rotation centre
     pivot: np.ndarray | None = None  # (3,) head rotation centre (FP 7.1 where the rig has it)
+    # (V,) share of a head turn each vertex follows, where the face's own file says (an avatar's skin on its head
+    # bone); None: the player's neck rule (fapstream.face.pose.neck_weights)
+    head_follow: np.ndarray | None = None
     skin_vertices: np.ndarray | None = None  # vertex indices of the face skin (the region errors are measured on)
     units: str = "cm"
     meta: dict = field(default_factory=dict)
@@ -87,6 +90,10 @@ class Rig:
             unknown = [t for t in self.rig_bank if t not in self.targets]
             if unknown:
                 raise BankError(f"{where}: rig_bank names targets the rig lacks: {', '.join(unknown)}")
+        if self.head_follow is not None:
+            f = np.asarray(self.head_follow)
+            if f.shape != (V,) or not np.isfinite(f).all() or f.min() < 0 or f.max() > 1:
+                raise BankError(f"{where}: head_follow must be (V,) = ({V},) shares in 0..1")
         for side, idx in self.eye_vertices.items():
             if side not in ("L", "R") or side not in self.eye_centres:
                 raise BankError(f"{where}: eye_vertices/eye_centres must use sides 'L'/'R' and match")

@@ -361,8 +361,9 @@ def _scene_nodes(g: GltfDocument) -> tuple[list[int], dict[int, np.ndarray]]:
     return order, world
 
 
-def _blend_matrices(g: GltfDocument, node: dict, prim: dict, world: dict, n: int, where: str) -> np.ndarray | None:
-    """(n, 4, 4) rest-pose skinning matrix of each vertex of a skinned primitive (None: not skinned)."""
+def _blend_matrices(g: GltfDocument, node: dict, prim: dict, world: dict, n: int, where: str) -> tuple | None:
+    """((n, 4, 4) rest-pose skinning matrix of each vertex, (n, J) joint nodes, (n, J) weights summing to 1) of a
+    skinned primitive (None: not skinned)."""
     if node.get("skin") is None:
         return None
     skin = g.skins[_index(node["skin"], len(g.skins), where, "skin")]
@@ -380,6 +381,7 @@ def _blend_matrices(g: GltfDocument, node: dict, prim: dict, world: dict, n: int
     attrs = prim["attributes"]
     blend = np.zeros((n, 4, 4))
     total = np.zeros(n)
+    nodes, weights = [], []
     for s in range(8):
         if f"JOINTS_{s}" not in attrs or f"WEIGHTS_{s}" not in attrs:
             break
@@ -392,12 +394,15 @@ def _blend_matrices(g: GltfDocument, node: dict, prim: dict, world: dict, n: int
         for c in range(4):
             blend += w[:, c, None, None] * mats[j[:, c]]
             total += w[:, c]
+        nodes.append(np.asarray(joints)[j])
+        weights.append(w)
     if not total.any():
         raise BankError(f"{where}: a skinned primitive without JOINTS_0/WEIGHTS_0 (or with all its weights zero)")
     unweighted = total <= 0
     blend[unweighted] = np.eye(4)  # no influence: left in mesh space
     blend[~unweighted] /= total[~unweighted, None, None]
-    return blend
+    share = np.concatenate(weights, axis=1) / np.where(unweighted, 1.0, total)[:, None]
+    return blend, np.concatenate(nodes, axis=1), share
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -525,6 +530,7 @@ class _Prim:
     part: str = "skin"
     eyeball: bool = False
     first: int = 0
+    skin: tuple | None = None  # (joint nodes (n, J), weights (n, J) summing to 1) of a skinned primitive
 
 
 def _primitive(g: GltfDocument, k: int, m: int, p: int, world: dict) -> _Prim:
@@ -554,7 +560,8 @@ def _primitive(g: GltfDocument, k: int, m: int, p: int, world: dict) -> _Prim:
     targets = prim.get("targets") or []
     if not isinstance(targets, list) or not all(isinstance(t, dict) for t in targets):
         raise BankError(f"{where}: targets must be a list of objects")
-    blend = _blend_matrices(g, node, prim, world, n, where)
+    skinned = _blend_matrices(g, node, prim, world, n, where)
+    blend = None if skinned is None else skinned[0]
     if blend is None:
         w = world[k]
         positions, linear = pos @ w[:3, :3].T + w[:3, 3], w[:3, :3]
@@ -568,7 +575,8 @@ def _primitive(g: GltfDocument, k: int, m: int, p: int, world: dict) -> _Prim:
     mat = prim.get("material")
     material = g.materials[mat].get("name") if isinstance(mat, int) and 0 <= mat < len(g.materials) else None
     part, eyeball = guess_part([material, mesh.get("name"), node.get("name")])
-    return _Prim(m, p, k, where, positions, tris, linear, [t.get("POSITION") for t in targets], part, eyeball)
+    return _Prim(m, p, k, where, positions, tris, linear, [t.get("POSITION") for t in targets], part, eyeball,
+                 skin=None if skinned is None else skinned[1:])
 
 
 def _target(g: GltfDocument, prim: _Prim, t: int, name: str) -> np.ndarray:
@@ -688,6 +696,27 @@ def _named_bone(name, role: str) -> bool:
         return bool(words) and words[-1] == "head"
     side = ("l", "left") if role == "leftEye" else ("r", "right")
     return "eye" in words and any(s in words for s in side) and not {"lash", "brow", "lid", "highlight"} & set(words)
+
+
+def _head_follow(g: GltfDocument, prims: list[_Prim], bones: dict) -> np.ndarray | None:
+    """(V,) share of a head turn each vertex follows in the file: a skinned vertex its weights on the head bone and
+    the joints below it, an unskinned one 1 under the head bone and 0 elsewhere; None without a head bone."""
+    if "head" not in bones:
+        return None
+    below, stack = set(), [bones["head"]["node"]]
+    while stack:
+        k = stack.pop()
+        if k not in below:
+            below.add(k)
+            stack.extend(int(c) for c in g.nodes[k].get("children", []) or [])
+    parts = []
+    for p in prims:
+        if p.skin is None:
+            parts.append(np.full(len(p.positions), 1.0 if p.node in below else 0.0))
+        else:
+            nodes, weights = p.skin
+            parts.append((weights * np.isin(nodes, list(below))).sum(axis=1).clip(0.0, 1.0))
+    return np.concatenate(parts)
 
 
 def _bones(g: GltfDocument, world: dict, to_rig: np.ndarray) -> dict[str, dict]:
@@ -942,6 +971,7 @@ def load_avatar_rig(path: str | os.PathLike, fp_map: str | os.PathLike | Mapping
     part_names = tuple(["skin"] + [n for n in PART_NAMES if n != "skin" and any(p.part == n for p in prims)])
     face_part = np.concatenate([np.full(len(p.triangles), part_names.index(p.part), np.int16) for p in prims])
     bones = _bones(g, world, to_rig)
+    follow = _head_follow(g, prims, bones)
     face_x = neutral[:n_face, 0]
     eye_vertices, eye_centres, eye_how = _eyes(neutral, prims, 0.5 * (face_x.min() + face_x.max()), bones)
     skin = np.concatenate([np.arange(p.first, p.first + len(p.positions)) for p in prims[:face.n_face]
@@ -967,6 +997,7 @@ def load_avatar_rig(path: str | os.PathLike, fp_map: str | os.PathLike | Mapping
         eye_vertices=eye_vertices,
         eye_centres=eye_centres,
         pivot=np.array(bones["head"]["position"]) if "head" in bones else None,
+        head_follow=follow,
         skin_vertices=skin if skin.size else None,
         units="m",
         rig_bank=tuple(rig_bank),
