@@ -41,6 +41,15 @@ def shared_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
+def take(shared_dir) -> Path:
+    """The real Live Link Face take (ARKit-52 weights, 4,030 rows at 30 fps)."""
+    path = shared_dir / "capture" / "alex_rom_3.csv"
+    if not path.is_file():
+        pytest.skip(f"{path} is absent")
+    return path
+
+
+@pytest.fixture(scope="session")
 def corpus_dir(shared_dir) -> Path:
     """The real-world .fap corpus."""
     d = shared_dir / "fap-corpus"

@@ -60,14 +60,6 @@ def toy_arkit(toyrig):
 
 
 @pytest.fixture(scope="module")
-def take(shared_dir):
-    path = shared_dir / "capture" / "alex_rom_3.csv"
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    return path
-
-
-@pytest.fixture(scope="module")
 def cut(take, tmp_path_factory):
     """The take's header and 60 of its rows, as a Live Link file of its own."""
     lines = take.read_text(encoding="utf-8").splitlines(keepends=True)

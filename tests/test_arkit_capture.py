@@ -46,14 +46,6 @@ ICT_OTHERS = ("PupilDilate_L", "PupilDilate_R", "cheekRaiser_L", "cheekRaiser_R"
 
 
 @pytest.fixture(scope="module")
-def take(shared_dir):
-    path = shared_dir / "capture" / "alex_rom_3.csv"
-    if not path.is_file():
-        pytest.skip(f"{path} is absent")
-    return path
-
-
-@pytest.fixture(scope="module")
 def real(take):
     return read_capture(take)
 
