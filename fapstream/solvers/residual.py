@@ -21,7 +21,8 @@
    (:attr:`~fapstream.bank.layouts.LayoutData.fit`), so each region sees enough components. Then the change
    from the previous frame in the directions the frame's FPs do not observe ((I - G A) applied to it) is taken
    back by :data:`STEADY`: those directions jitter with the bounded blend's active set and no FP sees them.
-   It travels as weights: the solution stays (R, K).
+   It travels as weights: the solution stays (R, K). On a face with contact rules the corrections are then held
+   at contact (:func:`fapstream.face.contact.hold`: on the lids they may close only what the blend leaves open).
 2. **Smooth field** (``residual=full``): what is still left at the FPs is interpolated by a Gaussian kernel
    of width ``0.3 ES0``, per axis, in a space where the upper and lower lips lie apart (a fourth coordinate,
    +-``0.5 ES0``, from the geodesic distances to the upper and lower lip FPs), held at 0 on the unsaid
