@@ -31,7 +31,7 @@ import numpy as np
 import fapstream
 from fapstream.arkit import ARKIT_NAMES, LIVELINK_HEADER, read_capture
 from fapstream.bank.arkit import encode_capture, mesh_error
-from fapstream.bank.sources import load_bank
+from fapstream.bank.sources import is_avatar_path, load_bank
 from fapstream.util.atomic import atomic_path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -75,7 +75,7 @@ def round_trip(take: str, encode_bank: str, play_bank: str, folder: str) -> dict
     ref, got = read_capture(take), read_capture(back)
     with open(take, encoding="utf-8") as a, open(back, encoding="utf-8") as b:
         same_header = a.readline() == b.readline() == ",".join(LIVELINK_HEADER) + "\n"
-    measured = load_bank(play_bank if play_bank.lower().endswith((".glb", ".gltf", ".vrm")) else "ict@rig")
+    measured = load_bank(play_bank if is_avatar_path(play_bank) else "ict@rig")
     err = mesh_error(measured, ref, got)
     return {"encode": os.path.basename(encode_bank), "play": name, "units": measured.units,
             "frames": (ref.frames, got.frames), "header": same_header, "error": err,

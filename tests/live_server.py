@@ -11,6 +11,27 @@ from fapstream.live.session import serve
 from fapstream.pipeline.options import PlayOptions
 
 
+class ClientThread(threading.Thread):
+    """A test's WebSocket client on a thread of its own: ``run`` drives the coroutine ``_run``; whatever it raises
+    is kept in ``error`` for the test, and ``connected`` is set once it is in (or has failed)."""
+
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.error: BaseException | None = None
+        self.connected = threading.Event()
+
+    def run(self):
+        try:
+            asyncio.run(self._run())
+        except BaseException as e:  # noqa: BLE001 - handed to the test
+            self.error = e
+        finally:
+            self.connected.set()
+
+    async def _run(self):
+        raise NotImplementedError
+
+
 class RunningServer:
     """The server's URL while it runs, and its final stats once stopped."""
 

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from avatars import write_avatar
 from browser import browser_missing, canvas_pixels, get_browser, iou, silhouette, skip_unless_live_viewer
+from live_server import ClientThread
 
 pytestmark = pytest.mark.slow
 
@@ -74,26 +75,16 @@ def glb_avatar(avatars):
     return avatars("glb")
 
 
-class Listener(threading.Thread):
+class Listener(ClientThread):
     """A /ws client of its own (``query``: e.g. ``?weights=arkit``) keeping its hello and every frame message by the
     server's frame number, until :meth:`stop`."""
 
     def __init__(self, base_url: str, query: str = ""):
-        super().__init__(daemon=True)
+        super().__init__()
         self.url = base_url.replace("http://", "ws://").rstrip("/") + "/ws" + query
         self.hello: dict | None = None
         self.frames: dict[int, dict] = {}
-        self.error: BaseException | None = None
-        self.connected = threading.Event()
         self._quit = threading.Event()
-
-    def run(self):
-        try:
-            asyncio.run(self._run())
-        except BaseException as e:  # noqa: BLE001 - handed to the test
-            self.error = e
-        finally:
-            self.connected.set()
 
     async def _run(self):
         import aiohttp

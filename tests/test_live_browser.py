@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from browser import canvas_pixels, get_browser, iou, silhouette, skip_unless_live_viewer
+from live_server import ClientThread
 
 pytestmark = pytest.mark.slow
 
@@ -59,12 +60,12 @@ def _console(log: list[str]) -> str:
     return ("\npage console:\n  " + "\n  ".join(log)) if log else "\n(page console empty)"
 
 
-class Pusher(threading.Thread):
+class Pusher(ClientThread):
     """Sends a .fap file ``passes`` times to /ingest in real time (the header, then one frame per message)
     while a /ws client of its own keeps every frame message it gets, by the server's frame number."""
 
     def __init__(self, base_url: str, path: Path, fps: float = FPS, passes: int = PASSES):
-        super().__init__(daemon=True)
+        super().__init__()
         lines = [s for s in path.read_text().splitlines() if s.strip() and not s.lstrip().startswith("#")]
         self.header, body = lines[0], lines[1:]
         self.messages = [body[i] + "\n" + body[i + 1] for i in range(0, len(body) - 1, 2)]
@@ -75,16 +76,6 @@ class Pusher(threading.Thread):
         self.hello: dict | None = None  # the server's hello, once connected
         self.frames: dict[int, dict] = {}
         self.latest: dict | None = None
-        self.error: BaseException | None = None
-        self.connected = threading.Event()
-
-    def run(self):
-        try:
-            asyncio.run(self._run())
-        except BaseException as e:  # noqa: BLE001 - handed to the test
-            self.error = e
-        finally:
-            self.connected.set()
 
     async def _run(self):
         import aiohttp

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import BankError, ConfigError
 from ..face.rig import Rig
-from ..importers.avatar import AVATAR_SUFFIXES
+from ..importers import AVATAR_SUFFIXES
 from ..util.cache import cached, digest
 from .bank import FORMAT_VERSION, Bank, build_bank
 from .recipes import BUILTIN, RIG, load_recipes

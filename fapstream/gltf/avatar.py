@@ -111,6 +111,11 @@ def check_avatar_source(bank: Bank):
     if not os.path.isfile(source):
         raise BankError(f"{source}: no such avatar file; bank {short_repr(bank.name)} was built from it (moved or "
                         "deleted? rebuild the bank from the file where it is now)")
+    # checked once per version of the file: an output's check before solving and its write after use one load
+    st = os.stat(source)
+    stamp = (source, st.st_size, st.st_mtime_ns)
+    if bank.__dict__.get("_avatar_checked") == stamp:
+        return GltfDocument(source)
     changed = f"{source}: the avatar file changed since bank {short_repr(bank.name)} was built from it"
     fp = {p: int(v) for p, v in zip(bank.fp_ids, bank.fp_vertex, strict=True)}
     quiet = logging.getLogger(load_avatar_rig.__module__)
@@ -125,6 +130,7 @@ def check_avatar_source(bank: Bank):
     what = _difference(rig, bank, meta)
     if what:
         raise BankError(f"{changed} ({what}); rebuild the bank from it")
+    bank.__dict__["_avatar_checked"] = stamp
     return GltfDocument(source)
 
 

@@ -5,3 +5,5 @@ VRM avatars with their morph targets (:mod:`.avatar`), and OBJ/PLY reading and w
 May import: :mod:`fapstream.errors`, :mod:`fapstream.util`, :mod:`fapstream.mpeg4`, :mod:`fapstream.face`,
 :mod:`fapstream.arkit` (ARKit names of an avatar's targets).
 """
+
+AVATAR_SUFFIXES = (".glb", ".gltf", ".vrm")  # files :mod:`.avatar` reads (here: a rig word's check needs no loader)

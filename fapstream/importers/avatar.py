@@ -65,7 +65,6 @@ from ..util.text import has_control, one_line, short_repr
 
 log = logging.getLogger(__name__)
 
-AVATAR_SUFFIXES = (".glb", ".gltf", ".vrm")
 MAX_FILE_BYTES = 512 << 20  # the .glb/.gltf/.vrm and the buffers it names, together
 MAX_JSON_BYTES = 64 << 20
 MAX_VERTICES = 2_000_000  # all the scene's meshes together
