@@ -491,6 +491,8 @@ def _au4(c):  # brow lowerer: corrugator (down and in), procerus; glabella wrink
     # over the brow ridge
     d += slide(c, move(c, (2.1, 2.1, 9.3), (2.4, 1.3, 2.0), (-0.1, -0.65, 0.05), mask=L), keep_normal=0.5)
     d += move(c, (0.0, 1.8, 9.7), (0.9, 1.1, 2.0), (0.0, -0.25, 0.0), mask=L)  # procerus
+    # the brow's head is drawn in toward the other (corrugator's medial pull on the skin it lies under)
+    d += slide(c, move(c, (1.3, 1.75, 9.7), (0.8, 0.6, 2.0), (-0.2, 0.0, 0.0), mask=L), keep_normal=0.5)
     x = c.V[:, 0]
     reg = _region_y(c, 0.6, 3.4, -0.2, 1.6, soft=0.35) * L
     d += grooves(c, x, [0.42], 0.09, 0.08, reg)  # one vertical glabella line each side, not a disgust's pinch
