@@ -23,14 +23,15 @@ ALLOWED = {
     "render": {"errors", "util"},
     "gltf": {"errors", "util", "mpeg4", "face", "bank", "render", "arkit", "importers"},  # importers: an avatar's file
     "pipeline": {"errors", "util", "imagecmp", "mpeg4", "face", "head", "importers", "bank", "solvers", "render",
-                 "gltf", "speech", "arkit"},  # speech: pipeline/speech.py plays timed phones
+                 "gltf", "speech", "arkit", "track"},  # speech, track: pipeline/speech.py, track.py play what they make
     "speech": {"errors", "util", "mpeg4"},
-    "track": {"errors", "util"},
+    "track": {"errors", "util", "mpeg4", "face"},
     "live": {"errors", "util", "mpeg4", "face", "bank", "solvers", "gltf", "pipeline", "arkit"},
     "api": {"errors", "util", "mpeg4", "bank", "solvers", "render", "pipeline"},
     "testing": {"errors", "util", "imagecmp", "pipeline", "render"},
     "pytest_plugin": {"testing"},
-    "cli": {"errors", "util", "mpeg4", "bank", "solvers", "render", "gltf", "pipeline", "live", "speech", "arkit"},
+    "cli": {"errors", "util", "mpeg4", "bank", "solvers", "render", "gltf", "pipeline", "live", "speech", "arkit",
+            "track"},
     "__main__": {"cli"},
     "__init__": {"util"},  # util.lazy: the public names, loaded on first use
 }

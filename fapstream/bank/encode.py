@@ -14,8 +14,8 @@ import numpy as np
 
 from ..face.pose import head_angles, rigid_rotation, rotation_matrix
 from ..mpeg4.fapfile import FapFrame
-from ..mpeg4.faps import FAPS, LINEAR
 from ..mpeg4.fapu import AU_RAD
+from ..mpeg4.motion import MotionToFap
 from .bank import Bank
 
 
@@ -24,11 +24,8 @@ class FapEncoder:
 
     def __init__(self, bank: Bank, rotations: bool = True, rigid_vertices: np.ndarray | None = None):
         self.bank = bank
-        index = {p: i for i, p in enumerate(bank.fp_ids)}
-        self.faps = [f for f in FAPS if f.kind == LINEAR and f.fp in index]
-        self._rows = np.array([index[f.fp] for f in self.faps], np.intp)
-        self._dirs = np.array([f.direction for f in self.faps], float)
-        self._units = np.array([bank.fapu.unit(f.unit) for f in self.faps])
+        self._linear = MotionToFap(bank.fp_ids, bank.fapu)
+        self.faps = self._linear.faps
         self.rotations = rotations
         self.rigid = rigid_vertices if rigid_vertices is not None else default_rigid_vertices(bank)
 
@@ -36,7 +33,7 @@ class FapEncoder:
         """FAP values (whole FAPU) of FP displacements ``disp_fp`` (P, 3), model units."""
         # unidirectional FAPs keep negative values too (real files have them, and clamping would
         # tell the player a jaw that moved back did not move)
-        v = np.round(np.einsum("fc,fc->f", disp_fp[self._rows], self._dirs) / self._units)
+        v = np.round(self._linear.values(disp_fp))
         return {f.number: float(x) for f, x in zip(self.faps, v, strict=True)}
 
     def frame(self, number: int, positions: np.ndarray) -> FapFrame:

@@ -20,24 +20,12 @@ import numpy as np
 
 from ..face.fpfind import find_fps, zbuffer
 from ..face.rig import Rig
+from ..track.fdp import LANDMARK_OF_FP
 from ..util.optional import optional
 
 log = logging.getLogger(__name__)
 
 RENDER_SIZE = 768  # pixels, square: the head fills most of it
-# FDP id -> MediaPipe FaceMesh landmark (canonical face mesh numbers; 468-477 the irises, refine_landmarks). The
-# model's left is the picture's left, the face's right: 33 is the right eye's outer corner.
-LANDMARK_OF_FP = {
-    "2.1": 175, "2.2": 13, "2.3": 14, "2.4": 308, "2.5": 78, "2.6": 311, "2.7": 81, "2.8": 402, "2.9": 178,
-    "2.10": 199,
-    "3.1": 386, "3.2": 159, "3.3": 374, "3.4": 145, "3.5": 473, "3.6": 468, "3.7": 263, "3.8": 133, "3.9": 450,
-    "3.10": 230, "3.11": 362, "3.12": 33, "3.13": 257, "3.14": 27,
-    "4.1": 336, "4.2": 107, "4.3": 334, "4.4": 105, "4.5": 300, "4.6": 70,
-    "5.1": 436, "5.2": 216, "5.3": 347, "5.4": 118,
-    "8.1": 0, "8.2": 17, "8.3": 291, "8.4": 61, "8.5": 269, "8.6": 39, "8.7": 405, "8.8": 181, "8.9": 37,
-    "8.10": 267,
-    "9.1": 327, "9.2": 98, "9.3": 4, "9.4": 97, "9.5": 326, "9.12": 197, "9.13": 419, "9.14": 196, "9.15": 2,
-}
 FACE_PARTS = ("skin", "lips", "brows", "sclera", "iris", "pupil", "cornea")  # what the landmarks may land on
 
 

@@ -1,5 +1,6 @@
 """Sending a stream to a running ``fapplay serve``: a .fap file's frames in real time to ``/ingest``, and its
-sound first, for the viewers to play in step (what ``fapplay say --to URL`` does)."""
+sound first, for the viewers to play in step (what ``fapplay say --to URL`` does); or frames as they are made
+(:class:`FrameSender`: what ``fapplay track --to URL`` does, a frame as soon as it is tracked)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import asyncio
 import json
 import logging
 import os
+import queue
+import threading
 import time
 
 from ..errors import FapstreamError
@@ -67,3 +70,85 @@ async def _send(url: str, stream, audio: bytes | None, token: str | None, name: 
             await asyncio.sleep(0.2)  # let the last error replies arrive
             reader.cancel()
     return len(frames)
+
+
+class FrameSender:
+    """Frames to ``url`` (ws://HOST:PORT/ingest) as they are made: :meth:`send` queues one and returns at once, a
+    thread of its own sends them, each at its time on the stream's clock (frame number / fps after the first)
+    and never before it is made. Use as a context manager: leaving waits for the queue to drain; an error
+    connecting or sending is raised by :meth:`send` or on leaving."""
+
+    def __init__(self, url: str, name: str, token: str | None = None):
+        require_aiohttp()
+        if not url.startswith(("ws://", "wss://")):
+            raise FapstreamError(f"server {url}: expected a WebSocket URL such as ws://127.0.0.1:8765/ingest")
+        self.url, self.name, self.token = url, name, token
+        self.sent = 0
+        self._queue: queue.Queue = queue.Queue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="fapstream-send", daemon=True)
+        self._thread.start()
+
+    def send(self, frame, fps: float) -> None:
+        """Queue one frame of a stream at ``fps``."""
+        if self._error is not None:
+            raise self._error
+        self._queue.put((frame, fps))
+
+    def close(self) -> None:
+        """Send what is queued, then disconnect."""
+        self._queue.put(None)
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+
+    def __enter__(self) -> "FrameSender":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self._queue.put(None)
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._main())
+        except OSError as e:
+            self._error = FapstreamError(f"server {self.url}: cannot connect ({one_line(str(e))}); is fapplay serve "
+                                         "running there?")
+        except BaseException as e:  # noqa: BLE001 - handed to the caller's thread
+            self._error = e
+
+    async def _main(self) -> None:
+        import aiohttp
+
+        headers = {TOKEN_HEADER: self.token} if self.token else None
+        loop = asyncio.get_running_loop()
+        async with aiohttp.ClientSession() as session:
+            try:
+                ws = await session.ws_connect(self.url, headers=headers, max_msg_size=1 << 20)
+            except aiohttp.WSServerHandshakeError as e:
+                raise FapstreamError(f"server {self.url}: the server refused the connection ({e.status} "
+                                     f"{e.message})") from None
+            async with ws:
+                async def replies():
+                    async for msg in ws:
+                        if msg.type == aiohttp.WSMsgType.TEXT:
+                            log.warning("%s", json.loads(msg.data).get("message", msg.data))
+
+                reader = asyncio.create_task(replies())
+                t0 = first = None
+                while True:
+                    item = await loop.run_in_executor(None, self._queue.get)
+                    if item is None:
+                        break
+                    frame, fps = item
+                    if t0 is None:
+                        await ws.send_str(f"2.1 {self.name} {fps:g} 0")
+                        t0, first = time.perf_counter(), frame.number
+                    await asyncio.sleep(max(0.0, t0 + (frame.number - first) / fps - time.perf_counter()))
+                    await ws.send_str(format_frame(frame))
+                    self.sent += 1
+                await asyncio.sleep(0.2)  # let the last error replies arrive
+                reader.cancel()

@@ -93,6 +93,26 @@ def fap_components(fp_ids: Sequence[str]) -> np.ndarray:
     return out
 
 
+class MotionToFap:
+    """FP displacements to linear FAP values: the inverse of :class:`FapToMotion`'s linear part, for one face (its
+    FP ids and FAPU). ``skip``: FAP numbers never read (e.g. the eyeball thrusts 27-28, which only a mesh's
+    eyeballs show)."""
+
+    def __init__(self, fp_ids: Sequence[str], fapu: Fapu, skip: Iterable[int] = ()):
+        index = {p: i for i, p in enumerate(fp_ids)}
+        skip = set(skip)
+        self.faps = [f for f in linear_faps(fp_ids) if f.number not in skip]
+        self.numbers = np.array([f.number for f in self.faps], np.intp)
+        self._rows = np.array([index[f.fp] for f in self.faps], np.intp)
+        self._dirs = np.array([f.direction for f in self.faps], float).reshape(-1, 3)
+        self._units = np.array([fapu.unit(f.unit) for f in self.faps])
+
+    def values(self, disp: np.ndarray) -> np.ndarray:
+        """(F,) FAP values in FAPU, unrounded, of FP displacements ``disp`` (P, 3) in model units (rows in
+        ``fp_ids`` order); F follows :attr:`numbers`."""
+        return np.einsum("fc,fc->f", disp[self._rows], self._dirs) / self._units
+
+
 class FapToMotion:
     """Turns FAP frames into :class:`FrameTargets` for one face (its FP ids and FAPU).
 

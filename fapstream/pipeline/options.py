@@ -420,7 +420,7 @@ def _flag_for(opt: Option, command: str) -> str | None:
         return opt.check_cli
     if command == "batch":
         return opt.cli if opt.batch_flag else None
-    if command in ("serve", "say", "lipsync"):  # the face and solver, and the picture of a video they render
+    if command in ("serve", "say", "lipsync", "track"):  # the face and solver, and the picture of a video they render
         return opt.cli if opt.group in (FACE, PICTURE) or opt.name in ("strict", "workers") else None
     raise ValueError(f"unknown command {command!r}")
 
