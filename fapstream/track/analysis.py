@@ -12,8 +12,11 @@ distance. For each later frame (:meth:`FapAnalyser.values`):
 2. **Linear FAPs**: each mapped FP's displacement from the neutral along its FAP's axis, in its FAPU
    (:class:`fapstream.mpeg4.motion.MotionToFap`): jaw, lips, corners, lids (19-22), brows, cheeks, nose. Depth
    (``z``: jaw thrust, lip push) is FaceMesh's estimate from one picture, the least certain of the three.
-3. **Gaze** (FAPs 23-26): each iris centre's direction from its eyeball's centre, which lies
-   :data:`EYE_RADIUS_ES` x ES0 behind the neutral's iris centre (the neutral looks ahead).
+3. **Gaze** (FAPs 23-26): each iris centre's offset from the middle of its eye's corners, against the neutral's
+   offset, turned into angles on an eyeball of radius :data:`EYE_RADIUS_ES` x ES0 (the neutral looks ahead).
+   Measured against the eye's own corners, a head pose that is slightly off does not read as a glance. Both eyes
+   get one gaze (they move together), the mean of the two offsets weighted by each eye's width in the picture
+   squared: an eye foreshortened by a head turn, whose iris the model places worst, counts less.
 
 The fit's residual (the skull landmarks' RMS distance from the neutral's after the fit, in ES0) says how well
 the pose explains the frame: :meth:`FapAnalyser.values` returns it beside the values.
@@ -31,11 +34,11 @@ from ..mpeg4.faps import N_FAPS
 from ..mpeg4.fapu import AU_RAD, Fapu, fapu_from_points
 from ..mpeg4.motion import EYE_FAPS, HEAD_FAPS, THRUST_FAPS, MotionToFap
 from .facemesh import INNER_LIPS, N_LANDMARKS, inter_ocular
-from .fdp import IRIS_CENTRES, LANDMARK_OF_FP, RIGID
+from .fdp import EYES, LANDMARK_OF_FP, RIGID
 
 # eyeball centre to iris centre over the eye separation: 12 mm of 63 mm in an adult, 0.14-0.18 on the two built-in
 # faces; a gaze angle scales with its inverse
-EYE_RADIUS_ES = 0.17
+EYE_RADIUS_ES = 0.19
 AXES = np.array([1.0, -1.0, -1.0])  # FaceMesh pixels (x right, y down, z away from the camera negative) to MPEG-4
 
 
@@ -79,11 +82,16 @@ class FapAnalyser:
         self._rigid = np.array(RIGID, np.intp)
         self._rest_centre = self.neutral[self._rigid].mean(axis=0)
         self._rest = self.neutral[self._rigid] - self._rest_centre
-        back = np.array([0.0, 0.0, EYE_RADIUS_ES * self.fapu.ES0])
-        self._eye_centre = {s: self.neutral[i] - back for s, i in IRIS_CENTRES.items()}
+        self._eye_radius = EYE_RADIUS_ES * self.fapu.ES0
+        self._iris_rest = {s: self._iris_offset(self.neutral, s) for s in EYES}
         # which FAPs a frame carries: the linear ones the map reaches, the head and the eyeballs
         self.numbers = np.array(sorted({*self.linear.numbers.tolist(), *HEAD_FAPS, *(n for e in EYE_FAPS for n in e)}),
                                 np.intp)
+
+    @staticmethod
+    def _iris_offset(face: np.ndarray, side: str) -> np.ndarray:
+        iris, outer, inner = EYES[side]
+        return face[iris] - (face[outer] + face[inner]) / 2
 
     def pose(self, face: np.ndarray) -> Pose:
         """The head pose of a frame's landmarks in MPEG-4 axes (:func:`face_axes`): a similarity fit of the skull's
@@ -111,8 +119,14 @@ class FapAnalyser:
         disp = local[self._landmarks] - self.neutral[self._landmarks]
         out[self.linear.numbers - 1] = self.linear.values(disp)
         out[np.array(HEAD_FAPS) - 1] = head_angles(pose.rotation) / AU_RAD
-        for side, (yaw_fap, pitch_fap) in zip(("L", "R"), EYE_FAPS, strict=True):
-            v = local[IRIS_CENTRES[side]] - self._eye_centre[side]
+        # the eyes move together: one gaze from both, the eye seen wider (the one the head turns toward) counting more
+        v, weight = np.zeros(3), 0.0
+        for side, (_, outer, inner) in EYES.items():
+            w = float(np.sum((face[outer, :2] - face[inner, :2]) ** 2))
+            v += w * (self._iris_offset(local, side) - self._iris_rest[side])
+            weight += w
+        v = v / max(weight, 1e-12) + (0.0, 0.0, self._eye_radius)
+        for yaw_fap, pitch_fap in EYE_FAPS:
             out[yaw_fap - 1] = np.arctan2(v[0], v[2]) / AU_RAD
             out[pitch_fap - 1] = np.arctan2(-v[1], np.hypot(v[0], v[2])) / AU_RAD
         return out, pose.residual

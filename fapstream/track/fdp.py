@@ -19,11 +19,13 @@ picture's right. The choices, group by group:
 - nose: the nostrils' outer borders 327/98 (9.1/9.2), the bottom edges 326/97 (9.5/9.4), tip 4 (9.3), the nose
   bone's lower edge 197 (9.12) and its sides 419/196, bottom middle (subnasale) 2 (9.15).
 
-``RIGID`` lists the landmarks an expression moves least in FaceMesh's own reading: its model moves nearly all of
-them with the face (the forehead's up to 0.13 inter-ocular distances when the brows rise, the face outline's 0.05
-with the jaw), and least the band from the eye corners under the eyes to the nose's sides (at most 0.03 over the
-sample streams rendered on both built-in faces, no head motion; the lid contour, the subnasale and the philtrum
-left out, which blinks and the upper lip move), with the nose bridge for depth. A head pose is fitted to them.
+``RIGID`` lists the landmarks a head pose is fitted to. FaceMesh's model moves nearly all of its landmarks with the
+face (the forehead's up to 0.13 inter-ocular distances when the brows rise, the face outline's 0.05 with the jaw);
+least the band from the eye corners under the eyes to the nose's sides (at most 0.03 over the sample streams
+rendered on both built-in faces without head motion; the lid contour, the subnasale and the philtrum left out,
+which blinks and the upper lip move). That band alone is narrow in depth, so the set adds the forehead, the face
+outline above the jaw and the nose's ridge: their spread steadies the rotation more than their motion disturbs
+it (head angle RMS error over the samples, both faces: 1.0-2.9 degrees with the band alone, 0.4-2.0 with it).
 The map is used by :mod:`.analysis` (video to FAP) and by the FaceMesh cross-check of an avatar's FPs
 (:mod:`fapstream.bank.fplandmarks`).
 """
@@ -48,5 +50,7 @@ RIGID = (33, 133, 362, 263,  # eye corners
          250, 252, 253, 255, 256, 341, 451, 452, 453, 463,  # under the left
          114, 120, 121, 128, 141, 174, 188, 242,  # the nose's right side
          343, 349, 350, 357, 370, 399, 437, 462,  # its left side
-         6, 197, 195)  # the bridge
-IRIS_CENTRES = {"L": 473, "R": 468}  # MPEG-4 sides: the subject's left eye is the picture's right
+         6, 197, 195, 168, 1, 4, 5,  # the nose's ridge
+         10, 338, 297, 332, 284, 109, 67, 103, 54, 151, 9, 8,  # the forehead
+         251, 389, 356, 454, 323, 21, 162, 127, 234, 93)  # the outline above the jaw
+EYES = {"L": (473, 263, 362), "R": (468, 33, 133)}  # MPEG-4 side: (iris centre, outer corner, inner corner)
