@@ -16,6 +16,8 @@ they can be known; :func:`track` runs one over a :mod:`.video` source. The steps
   the one before it (a variable frame rate's jitter) is dropped and counted.
 - **No face**: the frame is written with no FAP transmitted (the player's masked policy decides what that
   means: zero, hold or free) and counted.
+- **Unidirectional FAPs** (open_jaw, the eyelids' closing, the cheeks' lift, ...) are written at 0 or above, as the
+  standard defines them: a tracked jaw a shade above its neutral is the neutral.
 - **Confidence**: ``1 - residual / RESIDUAL_ZERO`` clipped to 0..1, the residual being the head-pose fit's
   (:class:`.analysis.Pose`): 1 for a skull that moved rigidly, 0 at :data:`RESIDUAL_ZERO` ES0 of misfit; 0 with
   no face.
@@ -31,6 +33,7 @@ import numpy as np
 
 from ..errors import FapstreamError
 from ..mpeg4.fapfile import FapFrame
+from ..mpeg4.faps import FAPS
 from .analysis import FapAnalyser, mouth_opening
 from .filter import OneEuro
 
@@ -39,6 +42,7 @@ NEUTRAL_WAIT = 2.0  # seconds: how long to wait for a closed mouth before taking
 RESIDUAL_ZERO = 0.05  # ES0: the head-pose fit's residual at which confidence reaches 0
 DEFAULT_CUTOFF = 3.0  # Hz: the One-Euro filter's cut-off at rest
 DEFAULT_BETA = 0.01  # its speed coefficient (Hz per FAPU/s)
+_ONE_WAY = np.array([f.number - 1 for f in FAPS if f.unit is not None and not f.bidirectional], np.intp)
 
 
 @dataclass
@@ -145,7 +149,8 @@ class Tracker:
         else:
             raw, residual = self.analyser.values(landmarks)
             confidence = float(np.clip(1.0 - residual / RESIDUAL_ZERO, 0.0, 1.0))
-        values = self._filter(t, raw) if self._filter is not None else raw
+        values = self._filter(t, raw) if self._filter is not None else raw.copy()
+        values[_ONE_WAY] = np.maximum(values[_ONE_WAY], 0.0)  # NaN (no face) stays NaN
         keep = np.isfinite(values)
         frame = FapFrame.from_values(number, {int(n) + 1: float(np.round(values[n])) for n in np.flatnonzero(keep)})
         return TrackedFrame(index, t, frame, count, confidence, landmarks)
