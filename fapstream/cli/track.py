@@ -15,7 +15,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
     p = sub.add_parser("track", help="track a face in a video into a FAP stream",
                        description="Track the face in a video (any file FFmpeg reads, an image sequence such as "
-                                   "frames/%%04d.png, or a camera /dev/videoN) with MediaPipe FaceMesh (pip install "
+                                   "frames/%04d.png, or a camera /dev/videoN) with MediaPipe FaceMesh (pip install "
                                    "'fapstream[track]'; Apache-2.0, its models inside its wheel, offline) and write "
                                    "the MPEG-4 FAPs it shows: the neutral face gives the FAPU, head pose is "
                                    "removed and written as FAPs 48-50, gaze as 23-26, and a One-Euro filter "
@@ -36,7 +36,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    help="the picture (from 0) showing the face at rest [the first with a closed mouth]")
     p.add_argument("--filter-cutoff", type=float, metavar="HZ",
                    help="the One-Euro filter's cut-off at rest, 0 for none [3]")
-    p.add_argument("--fps", type=float, help="frame rate of an image sequence [25]; a video's is its own")
+    p.add_argument("--fps", type=float, help="frame rate of an image sequence [25] (a video is timed by its own "
+                                             "pictures' times)")
     p.add_argument("--max-side", type=int, metavar="PX", help="scale larger pictures down to this [1280]")
     p.add_argument("--to", metavar="ws://HOST:PORT/ingest",
                    help="send each frame to a running fapplay serve as it is tracked, in real time")

@@ -24,6 +24,7 @@ from ..render.writers import VideoWriter
 from ..util.atomic import check_writable_folder, temporary_run_folder
 from ..util.jsonio import write_json
 from ..util.paths import check_distinct
+from ..util.signals import stop_on_interrupt
 from .options import PlayOptions
 from .play import PlayResult, play
 from .prepare import prepare
@@ -79,10 +80,12 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
     (from 0) of the face at rest (default: found); ``cutoff``: the One-Euro filter's cut-off at rest in Hz (0:
     off; default :data:`~fapstream.track.tracker.DEFAULT_CUTOFF`); ``fps``: the frame rate of an image sequence
     (a video's is its own); ``max_side``: the longest side pictures are scaled down to. ``on_frame(frame, fps)``
-    gets each frame as it is tracked; ``progress(pictures)`` is called as pictures are read."""
+    gets each frame as it is tracked; ``progress(pictures)`` is called as pictures are read. A camera is read until
+    Ctrl-C, which ends it cleanly: what was tracked is written."""
+    from ..mpeg4.timeline import check_fps
     from ..track.tracker import DEFAULT_CUTOFF, Tracker, track_frames
     from ..track.tracker import report as make_report
-    from ..track.video import MAX_SIDE, is_camera, open_video
+    from ..track.video import MAX_SIDE, is_camera, is_image_pattern, open_video
 
     video = os.fspath(video)
     outputs = {"output": output, "fap": fap, "report": report, "overlay": overlay}
@@ -94,6 +97,11 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
         check_writable_folder(path)
     if neutral_frame is not None and (isinstance(neutral_frame, bool) or int(neutral_frame) < 0):
         raise FapstreamError(f"neutral frame {neutral_frame!r}: expected a picture number >= 0")
+    if fps is not None:
+        if not is_image_pattern(video):
+            raise FapstreamError(f"fps {fps!r}: the frame rate of an image sequence; {video} is timed by its own "
+                                 "pictures' times")
+        check_fps(fps)
     cutoff = DEFAULT_CUTOFF if cutoff is None else float(cutoff)
     if not (np.isfinite(cutoff) and cutoff >= 0):
         raise FapstreamError(f"filter cut-off {cutoff!r}: expected a frequency >= 0 Hz (0: no filter)")
@@ -113,13 +121,19 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
         writer = None
         if overlay:
             w, h = info.scaled or (info.width, info.height)
-            writer = VideoWriter(overlay, info.fps, (w + w % 2, h + h % 2))
+            # the video writer takes multiples of 16: the pictures are padded on the right and below
+            writer = VideoWriter(overlay, info.fps, (-(-w // 16) * 16, -(-h // 16) * 16))
             stack.callback(lambda: writer.abort() if writer is not None else None)
         pictures = {}  # picture index -> RGB, kept for the overlay until the picture's frame is known
         frames, rows = [], []
 
+        # a camera has no end: Ctrl-C ends it, and what was tracked is written
+        stop = stack.enter_context(stop_on_interrupt(info.kind == "camera"))
+
         def source_pictures():
             for i, (t, rgb) in enumerate(source):
+                if stop.is_set():
+                    break
                 if writer is not None:
                     pictures[i] = rgb
                 if progress is not None:
@@ -131,8 +145,7 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
                 rgb = pictures.pop(tf.index)
                 label = f"{tf.index}  frame {tf.frame.number if tf.frame else '-'}  confidence {tf.confidence:.2f}"
                 pic = draw_overlay(rgb, tf.landmarks, label)
-                if pic.shape[0] % 2 or pic.shape[1] % 2:
-                    pic = np.pad(pic, ((0, pic.shape[0] % 2), (0, pic.shape[1] % 2), (0, 0)))
+                pic = np.pad(pic, ((0, -pic.shape[0] % 16), (0, -pic.shape[1] % 16), (0, 0)))
                 writer.append(pic)
             tf.landmarks = None  # a long video's landmarks are not kept
             rows.append(tf)

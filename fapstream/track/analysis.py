@@ -18,8 +18,9 @@ distance. For each later frame (:meth:`FapAnalyser.values`):
    get one gaze (they move together), the mean of the two offsets weighted by each eye's width in the picture
    squared: an eye foreshortened by a head turn, whose iris the model places worst, counts less.
 
-The fit's residual (the skull landmarks' RMS distance from the neutral's after the fit, in ES0) says how well
-the pose explains the frame: :meth:`FapAnalyser.values` returns it beside the values.
+The fit's residual (the RMS distance of the band under the eyes, :data:`.fdp.BAND`, from the neutral's after the
+fit, in ES0: the landmarks an expression moves least) says how well the pose explains the frame:
+:meth:`FapAnalyser.values` returns it beside the values.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from ..mpeg4.faps import N_FAPS
 from ..mpeg4.fapu import AU_RAD, Fapu, fapu_from_points
 from ..mpeg4.motion import EYE_FAPS, HEAD_FAPS, THRUST_FAPS, MotionToFap
 from .facemesh import INNER_LIPS, N_LANDMARKS, inter_ocular
-from .fdp import EYES, LANDMARK_OF_FP, RIGID
+from .fdp import BAND, EYES, LANDMARK_OF_FP, RIGID
 
 # eyeball centre to iris centre over the eye separation: 12 mm of 63 mm in an adult, 0.14-0.18 on the two built-in
 # faces; a gaze angle scales with its inverse
@@ -61,7 +62,7 @@ class Pose:
     rotation: np.ndarray
     scale: float
     centre: np.ndarray  # (3,) the frame's skull centroid
-    residual: float  # RMS distance of the skull landmarks after the fit, ES0
+    residual: float  # RMS distance of the band's landmarks after the fit, ES0
 
 
 class FapAnalyser:
@@ -82,6 +83,7 @@ class FapAnalyser:
         self._rigid = np.array(RIGID, np.intp)
         self._rest_centre = self.neutral[self._rigid].mean(axis=0)
         self._rest = self.neutral[self._rigid] - self._rest_centre
+        self._band = np.isin(self._rigid, BAND)
         self._eye_radius = EYE_RADIUS_ES * self.fapu.ES0
         self._iris_rest = {s: self._iris_offset(self.neutral, s) for s in EYES}
         # which FAPs a frame carries: the linear ones the map reaches, the head and the eyeballs
@@ -105,7 +107,8 @@ class FapAnalyser:
         R = (U @ D @ Vt).T
         scale = float(np.trace(np.diag(S) @ D) / np.einsum("ij,ij->", self._rest, self._rest))
         fitted = scale * self._rest @ R.T
-        residual = float(np.sqrt(np.mean(np.sum((B - fitted) ** 2, axis=1))) / (scale * self.fapu.ES0))
+        miss = np.sum((B - fitted)[self._band] ** 2, axis=1)
+        residual = float(np.sqrt(np.mean(miss)) / (scale * self.fapu.ES0))
         return Pose(R, scale, c, residual)
 
     def values(self, landmarks: np.ndarray) -> tuple[np.ndarray, float]:

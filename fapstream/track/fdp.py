@@ -26,6 +26,7 @@ rendered on both built-in faces without head motion; the lid contour, the subnas
 which blinks and the upper lip move). That band alone is narrow in depth, so the set adds the forehead, the face
 outline above the jaw and the nose's ridge: their spread steadies the rotation more than their motion disturbs
 it (head angle RMS error over the samples, both faces: 1.0-2.9 degrees with the band alone, 0.4-2.0 with it).
+``BAND`` is the band alone: how far it is from moving rigidly is the fit's confidence.
 The map is used by :mod:`.analysis` (video to FAP) and by the FaceMesh cross-check of an avatar's FPs
 (:mod:`fapstream.bank.fplandmarks`).
 """
@@ -45,12 +46,12 @@ LANDMARK_OF_FP = {
 }
 
 # forehead (high, above the brows' reach), temples and the outline down to the ears, nose bridge, eye corners
-RIGID = (33, 133, 362, 263,  # eye corners
-         20, 22, 23, 24, 25, 26, 110, 112, 230, 231, 232, 233, 243,  # under the right eye (the picture's left)
-         250, 252, 253, 255, 256, 341, 451, 452, 453, 463,  # under the left
-         114, 120, 121, 128, 141, 174, 188, 242,  # the nose's right side
-         343, 349, 350, 357, 370, 399, 437, 462,  # its left side
-         6, 197, 195, 168, 1, 4, 5,  # the nose's ridge
-         10, 338, 297, 332, 284, 109, 67, 103, 54, 151, 9, 8,  # the forehead
-         251, 389, 356, 454, 323, 21, 162, 127, 234, 93)  # the outline above the jaw
+BAND = (33, 133, 362, 263,  # eye corners
+        20, 22, 23, 24, 25, 26, 110, 112, 230, 231, 232, 233, 243,  # under the right eye (the picture's left)
+        250, 252, 253, 255, 256, 341, 451, 452, 453, 463,  # under the left
+        114, 120, 121, 128, 141, 174, 188, 242,  # the nose's right side
+        343, 349, 350, 357, 370, 399, 437, 462)  # its left side
+RIGID = BAND + (6, 197, 195, 168, 1, 4, 5,  # the nose's ridge
+                10, 338, 297, 332, 284, 109, 67, 103, 54, 151, 9, 8,  # the forehead
+                251, 389, 356, 454, 323, 21, 162, 127, 234, 93)  # the outline above the jaw
 EYES = {"L": (473, 263, 362), "R": (468, 33, 133)}  # MPEG-4 side: (iris centre, outer corner, inner corner)

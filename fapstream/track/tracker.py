@@ -180,6 +180,7 @@ def report(path: str | os.PathLike, info, tracker: Tracker, frames: Iterable[Tra
         "video": os.fspath(path),
         "frames": len(frames),
         "tracked_frames": sum(1 for f in frames if f.faces),
+        "stream_frames": sum(1 for f in frames if f.frame is not None),
         "fps": tracker.fps,
         "size": [info.width, info.height],
         "scaled_to": list(info.scaled) if info.scaled else None,

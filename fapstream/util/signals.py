@@ -88,3 +88,25 @@ def _watch(parent: int, grace_s: float) -> None:
     signal.pthread_kill(threading.main_thread().ident, signal.SIGTERM)
     time.sleep(grace_s)
     os._exit(1)
+
+
+@contextlib.contextmanager
+def stop_on_interrupt(enabled: bool = True):
+    """Within the block, Ctrl-C (SIGINT) sets the yielded :class:`threading.Event` instead of raising, so a loop
+    over an endless source (a camera) can end cleanly and keep what it made; a second Ctrl-C raises as usual.
+    Outside the main thread, or with ``enabled`` false, the event is never set and SIGINT is left alone."""
+    stop = threading.Event()
+    if not enabled or threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+
+    def handler(signum, frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
