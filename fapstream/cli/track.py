@@ -62,16 +62,16 @@ def run(args) -> int:
         raise ConfigError(f"--max-side {args.max_side}: expected at least 64 pixels")
     options = play_options(args, "track") if args.output and not is_fap_path(args.output) else None
     with contextlib.ExitStack() as stack:
-        on_frame = None
+        on_frame = on_end = None
         if args.to:
             from ..live.send import FrameSender
 
             sender = stack.enter_context(FrameSender(args.to, os.path.basename(args.video) or "camera",
                                                      token=args.token))
-            on_frame = sender.send
+            on_frame, on_end = sender.send, sender.close  # sent in full before any file is written
         done = track_video(args.video, args.output, fap=args.fap, report=args.json_report, overlay=args.overlay,
                            options=options, neutral_frame=args.neutral_frame, cutoff=args.filter_cutoff,
-                           fps=args.fps, max_side=args.max_side, on_frame=on_frame)
+                           fps=args.fps, max_side=args.max_side, on_frame=on_frame, on_end=on_end)
     r = done.report
     what = [f"{r['tracked_frames']} of {r['frames']} pictures tracked at {r['fps']:g} fps (neutral: picture "
             f"{r['neutral_frame']})"]

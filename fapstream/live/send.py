@@ -84,21 +84,24 @@ class FrameSender:
             raise FapstreamError(f"server {url}: expected a WebSocket URL such as ws://127.0.0.1:8765/ingest")
         self.url, self.name, self.token = url, name, token
         self.sent = 0
+        self._connected = False
+        self._done = threading.Event()
         self._queue: queue.Queue = queue.Queue()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._run, name="fapstream-send", daemon=True)
         self._thread.start()
 
     def send(self, frame, fps: float) -> None:
-        """Queue one frame of a stream at ``fps``."""
-        if self._error is not None:
+        """Queue one frame of a stream at ``fps`` (the sender's error, if it has stopped on one)."""
+        if self._done.is_set() and self._error is not None:
             raise self._error
         self._queue.put((frame, fps))
 
     def close(self) -> None:
-        """Send what is queued, then disconnect."""
-        self._queue.put(None)
-        self._thread.join()
+        """Send what is queued, then disconnect (once: later calls only raise the error, if there was one)."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
         if self._error is not None:
             raise self._error
 
@@ -108,17 +111,23 @@ class FrameSender:
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
             self.close()
-        else:
+        else:  # the caller's error wins; the thread ends with what it has sent
             self._queue.put(None)
 
     def _run(self) -> None:
         try:
             asyncio.run(self._main())
-        except OSError as e:
-            self._error = FapstreamError(f"server {self.url}: cannot connect ({one_line(str(e))}); is fapplay serve "
-                                         "running there?")
+        except OSError as e:  # aiohttp's connection errors are OSErrors
+            if self._connected:
+                self._error = FapstreamError(f"server {self.url}: the connection was lost after {self.sent} frames "
+                                             f"({one_line(str(e))})")
+            else:
+                self._error = FapstreamError(f"server {self.url}: cannot connect ({one_line(str(e))}); is fapplay "
+                                             "serve running there?")
         except BaseException as e:  # noqa: BLE001 - handed to the caller's thread
             self._error = e
+        finally:
+            self._done.set()
 
     async def _main(self) -> None:
         import aiohttp
@@ -131,6 +140,7 @@ class FrameSender:
             except aiohttp.WSServerHandshakeError as e:
                 raise FapstreamError(f"server {self.url}: the server refused the connection ({e.status} "
                                      f"{e.message})") from None
+            self._connected = True
             async with ws:
                 async def replies():
                     async for msg in ws:

@@ -71,7 +71,7 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
                 overlay: str | os.PathLike | None = None, options: PlayOptions | None = None,
                 neutral_frame: int | None = None, cutoff: float | None = None, fps: float | None = None,
                 max_side: int | None = None, on_frame: Callable[[FapFrame, float], None] | None = None,
-                progress: Callable[[int], None] | None = None) -> TrackDone:
+                on_end: Callable[[], None] | None = None, progress: Callable[[int], None] | None = None) -> TrackDone:
     """Track ``video`` (a file, an image pattern ``frames/%04d.png`` or ``/dev/videoN``) into a FAP stream.
 
     ``output``: a ``.fap`` to write the stream to, or any player output (``clip.mp4``, ``.glb``, ...) to play it
@@ -80,7 +80,9 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
     (from 0) of the face at rest (default: found); ``cutoff``: the One-Euro filter's cut-off at rest in Hz (0:
     off; default :data:`~fapstream.track.tracker.DEFAULT_CUTOFF`); ``fps``: the frame rate of an image sequence
     (a video's is its own); ``max_side``: the longest side pictures are scaled down to. ``on_frame(frame, fps)``
-    gets each frame as it is tracked; ``progress(pictures)`` is called as pictures are read. A camera is read until
+    gets each frame as it is tracked, and ``on_end()`` is called after the last one, before anything is written (a
+    live sender finishes there: if it fails, nothing is written); ``progress(pictures)`` is called as pictures are
+    read. A camera is read until
     Ctrl-C, which ends it cleanly: what was tracked is written."""
     from ..mpeg4.timeline import check_fps
     from ..track.tracker import DEFAULT_CUTOFF, Tracker, track_frames
@@ -153,6 +155,8 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
                 frames.append(tf.frame)
                 if on_frame is not None:
                     on_frame(tf.frame, info.fps)
+        if on_end is not None:
+            on_end()
         summary = make_report(video, info, tracker, rows)
 
         stream = fap or (output if is_fap_path(output) else None)
