@@ -78,9 +78,9 @@ def hold(pairs, fp_neutral: np.ndarray, fp_disp: np.ndarray, member: np.ndarray 
     """``weights`` (R, K) with the blend held at contact, for every pair of :func:`contact_pairs`: the entries
     that close the pair (positive weight times a closing motion of its FPs, in the regions the two FPs belong
     to) are scaled back until together they close no more than the pair's opening at rest. With ``base`` (a
-    blend already held), ``weights`` is ``base`` plus signed corrections (the residual step's): their closing terms
-    (of either sign) are scaled back until they close no more than ``base`` leaves open (a strict pair), or no
-    more than that and what the corrections open themselves, so that the FPs touch (:data:`RULES`). A copy
+    blend already held), ``weights`` is ``base`` plus signed corrections (the residual step's), scaled back whole (in
+    the pair's regions) until they close no more than ``base`` leaves open: on a strict pair their closing terms
+    (of either sign) count, on a net pair their net change, so that the FPs touch (:data:`RULES`). A copy
     when changed, else ``weights``. ``fp_disp`` is the bank's (K, P, 3) FP motion, ``member`` its (P, R) region
     membership of each FP (None: one region)."""
     out = weights
@@ -91,14 +91,21 @@ def hold(pairs, fp_neutral: np.ndarray, fp_disp: np.ndarray, member: np.ndarray 
         if base is None:
             terms, room = out, gap0
             shut = np.where(terms > 0.0, np.minimum(motion * terms, 0.0), 0.0)
-        else:  # the corrections may close what the base leaves open (and, on a net pair, what they open)
+            if room + shut.sum() >= 0.0:
+                continue
+            terms = np.where(shut < 0.0, terms * (room / -shut.sum()), terms)
+        else:
+            # the corrections may close what the base leaves open: on a strict pair counting only their closing
+            # terms, on a net pair their net change. A correction is one combination of entries (often cancelling:
+            # one closes, another opens), so it is scaled back whole in the regions the pair belongs to and stays
+            # that combination (scaling only its closing entries would leave the others' motion: the skin
+            # between the FPs crumpled, the lids opened)
             terms = out - base
             change = motion * terms
-            opened = 0.0 if strict else float(np.maximum(change, 0.0).sum())
-            room = max(gap0 + float((motion * base).sum()) + opened, 0.0)
-            shut = np.minimum(change, 0.0)
-        if room + shut.sum() >= 0.0:
-            continue
-        terms = np.where(shut < 0.0, terms * (room / -shut.sum()), terms)
+            closing = -float((np.minimum(change, 0.0) if strict else change).sum())
+            room = max(gap0 + float((motion * base).sum()), 0.0)
+            if closing <= room:
+                continue
+            terms = np.where((m > 0.0)[:, None], terms * (room / closing), terms)
         out = terms if base is None else base + terms
     return out
