@@ -211,3 +211,50 @@ def test_the_head_s_triangles_are_mirror_images(default_bank):
     tris = {tuple(sorted(t)) for t in faces.tolist()}  # the lips and the mouth: what the face's targets shape most
     mirrored = {tuple(sorted(mirror[t])) for t in faces.tolist()}
     assert tris == mirrored
+
+
+def test_a_cancelling_correction_is_held_whole(default_bank):
+    # the residual step's corrections are combinations of entries, often cancelling; held at contact, such a
+    # combination is scaled back as one, so what is left is still it (not its opening entries alone)
+    b = default_bank
+    pairs = contact_pairs(["lids"], b.fp_ids, b.fapu.as_dict())
+    base = np.zeros((1, b.K))
+    base[0, b.label_index("blink")] = 1.0  # closed: nothing left to close
+    corr = base.copy()
+    corr[0, b.label_index("blink")] += 0.4  # closes further ...
+    corr[0, b.label_index("surprise_high")] += 0.5  # ... while another entry opens
+    out = hold(pairs, b.fp_neutral, b.fp_disp, None, corr, base)
+    d_in, d_out = (corr - base)[0], (out - base)[0]
+    assert np.abs(d_out).max() < np.abs(d_in).max()  # scaled back ...
+    assert np.allclose(d_out * np.abs(d_in).max(), d_in * np.abs(d_out).max())  # ... as one combination
+
+
+@pytest.mark.slow
+def test_a_blink_with_the_cheeks_and_lips_said_still_keeps_the_brows(integrity, default_bank, tmp_path):
+    # a stream that sends the cheeks and lips (a tracked video sends every FAP) closing the eyes fully: the
+    # residual step's correction of the lids, held at contact, once crumpled the brows and opened the lids
+    from fapstream import FapFrame, write_fap
+    from fapstream.api import _unchecked
+    from fapstream.bank.posed import frame_positions
+    from fapstream.mpeg4.motion import FapToMotion
+    from fapstream.pipeline.prepare import prepare
+
+    still = {n: 0.0 for n in (3, 4, 5, 6, 7, 10, 11, 12, 13, 16, 17, 41, 42, *range(51, 61))}
+    blink = {19: 1024, 20: 1024, 21: 150, 22: 150, 23: 1163, 24: 1163}
+    fap = tmp_path / "blink.fap"
+    write_fap(fap, [FapFrame.from_values(0, still), FapFrame.from_values(1, {**still, **blink})], 25.0)
+    prep = prepare(fap, _unchecked(bank="default"), render=False)
+    solver, bank = prep.solver, prep.solver.bank
+    conv = FapToMotion(bank.fp_ids, bank.fapu, masked="zero", used=prep.info.faps_used)
+    solver.reset()
+    with prep.fap_frames() as frames:
+        sols = [solver.solve(conv(f)) for f in frames]
+    sol = sols[-1]
+    extra = solver.field(sol.coef) if sol.coef is not None else None
+    P = frame_positions(bank, sol.weights, None, sol.eyes, sol.thrust, extra, np.float64)
+    _check(integrity(P), "blink with cheeks and lips still")
+    brows = np.unique(bank.faces[bank.face_part == bank.part_names.index("brows")])
+    moved = np.linalg.norm(P[brows] - bank.neutral[brows], axis=1).max()
+    assert moved < 0.1, f"the brows moved {moved * 10:.1f} mm in a blink"
+    up, lo = bank.fp_index("3.1"), bank.fp_index("3.3")
+    assert P[bank.fp_vertex[up], 1] - P[bank.fp_vertex[lo], 1] < 0.1  # and the lids are closed
