@@ -422,13 +422,15 @@ def tracked(clip, tmp_path_factory):
 def test_track_writes_a_fap_stream_that_follows_the_face(tracked):
     d, _, run = tracked
     stream = read_fap(d / "out.fap")
-    assert stream.fps == 25.0 and not stream.warnings
+    # the only notes: a one-way FAP below its neutral, kept as the FAP encoder keeps it (a jaw that moved back)
+    assert stream.fps == 25.0 and all("negative value for unidirectional FAP" in w for w in stream.warnings)
     assert [f.number for f in stream.frames] == list(range(PICTURES))
     for f in stream.frames:
         assert f.mask[[2, 30, 47]].all()  # FAPs 3 (open_jaw), 31 (raise_l_i_eyebrow), 48 (head pitch)
     jaw = np.array([f.values[2] for f in stream.frames])
     brow = np.array([f.values[30] for f in stream.frames])
-    assert jaw[0] == 0 and brow[0] == 0  # the neutral is the zero
+    # the neutral is the zero: the first picture and those at rest after it, averaged (a pixel is ~70 units here)
+    assert abs(jaw[0]) <= 60 and abs(brow[0]) <= 60, (jaw[:3], brow[:3])
     # surprise: the jaw drops (600 at the end) and the inner brows rise (260)
     assert jaw[-5:].mean() > 150 and brow[-5:].mean() > 60, (jaw, brow)
     assert "20 of 20 pictures tracked" in run.err

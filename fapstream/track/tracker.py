@@ -7,8 +7,12 @@ they can be known; :func:`track` runs one over a :mod:`.video` source. The steps
 - **Faces**: FaceMesh in tracking mode, looking for up to ``max_faces``; with several, the largest is tracked
   (the count is kept per frame for the report).
 - **The neutral**: the picture ``neutral_frame`` when given; otherwise the first tracked picture with a closed
-  mouth (inner lips apart by at most :data:`NEUTRAL_MOUTH` inter-ocular distances). Frames before it wait for
-  it; a source with no closed mouth in its first :data:`NEUTRAL_WAIT` seconds takes the most closed one so far.
+  mouth (inner lips apart by at most :data:`NEUTRAL_MOUTH` inter-ocular distances), averaged with the pictures of
+  the pictures of the next :data:`NEUTRAL_SPAN` seconds up to the first that moves (a landmark farther than
+  :data:`NEUTRAL_STILL` inter-ocular distances from it): one picture's landmarks carry a pixel of noise, which
+  would stay in every FAP.
+  Frames before it wait for it; a source with no closed mouth in its first :data:`NEUTRAL_WAIT` seconds takes
+  the most closed one so far.
   The neutral gives the FAPU and is the zero of every FAP, head pose included.
 - **Analysis**: :class:`.analysis.FapAnalyser`; then the One-Euro filter (:mod:`.filter`, ``cutoff`` Hz at rest,
   None: off) over the FAP values, timed by the pictures' own times.
@@ -16,8 +20,6 @@ they can be known; :func:`track` runs one over a :mod:`.video` source. The steps
   the one before it (a variable frame rate's jitter) is dropped and counted.
 - **No face**: the frame is written with no FAP transmitted (the player's masked policy decides what that
   means: zero, hold or free) and counted.
-- **Unidirectional FAPs** (open_jaw, the eyelids' closing, the cheeks' lift, ...) are written at 0 or above, as the
-  standard defines them: a tracked jaw a shade above its neutral is the neutral.
 - **Confidence**: ``1 - residual / RESIDUAL_ZERO`` clipped to 0..1, the residual being the head-pose fit's
   (:class:`.analysis.Pose`): 1 for a skull that moved rigidly, 0 at :data:`RESIDUAL_ZERO` ES0 of misfit; 0 with
   no face.
@@ -33,16 +35,17 @@ import numpy as np
 
 from ..errors import FapstreamError
 from ..mpeg4.fapfile import FapFrame
-from ..mpeg4.faps import FAPS
 from .analysis import FapAnalyser, mouth_opening
+from .facemesh import inter_ocular
 from .filter import OneEuro
 
 NEUTRAL_MOUTH = 0.03  # inter-ocular distances: a closed mouth
 NEUTRAL_WAIT = 2.0  # seconds: how long to wait for a closed mouth before taking the most closed
+NEUTRAL_SPAN = 0.4  # seconds: the pictures after the neutral that are averaged with it when they are at rest
+NEUTRAL_STILL = 0.015  # inter-ocular distances: the farthest landmark of a picture at rest from the neutral
 RESIDUAL_ZERO = 0.05  # ES0: the head-pose fit's residual at which confidence reaches 0
 DEFAULT_CUTOFF = 3.0  # Hz: the One-Euro filter's cut-off at rest
 DEFAULT_BETA = 0.01  # its speed coefficient (Hz per FAPU/s)
-_ONE_WAY = np.array([f.number - 1 for f in FAPS if f.unit is not None and not f.bidirectional], np.intp)
 
 
 @dataclass
@@ -69,6 +72,7 @@ class Tracker:
     detector: Callable | None = None  # pictures -> list of (478, 3) faces, largest first (FaceMesh.faces)
     analyser: FapAnalyser | None = field(default=None, init=False)
     neutral_index: int | None = field(default=None, init=False)
+    neutral_pictures: int = field(default=1, init=False)  # how many pictures the neutral averages
     dropped: int = field(default=0, init=False)
 
     def __post_init__(self):
@@ -119,16 +123,33 @@ class Tracker:
                 raise FapstreamError(f"neutral frame {self.neutral_frame}: the picture {why}; choose a picture "
                                      "showing the face at rest")
         elif tracked:
-            closed = [lm for _, _, lm in tracked if mouth_opening(lm) <= NEUTRAL_MOUTH]
+            closed = [k for k, (_, _, lm) in enumerate(tracked) if mouth_opening(lm) <= NEUTRAL_MOUTH]
             if closed:
-                pick = closed[0]
+                first = closed[0]
             elif final or self._waiting[-1][1] - self._waiting[0][1] >= NEUTRAL_WAIT:
-                pick = min((lm for _, _, lm in tracked), key=mouth_opening)
+                first = min(range(len(tracked)), key=lambda k: mouth_opening(tracked[k][2]))
+            else:
+                return
+            t_first = tracked[first][1]
+            if not final and self._waiting[-1][1] < t_first + NEUTRAL_SPAN:
+                return  # the pictures after it are awaited, to average those at rest with it
+            rest = tracked[first][2]
+            scale = inter_ocular(rest)
+            still = []
+            for _, t, lm in tracked[first:]:  # up to the first picture that moves
+                moved = np.sqrt(np.sum((lm - rest) ** 2, axis=1)).max()
+                if t > t_first + NEUTRAL_SPAN or moved > NEUTRAL_STILL * scale:
+                    break
+                still.append(lm)
+            pick = np.mean(still, axis=0)
+            self.neutral_index = tracked[first][0]
+            self.neutral_pictures = len(still)
         elif final:
             raise FapstreamError("no face found in any picture (expected a video of a face)")
         if pick is not None:
             self.analyser = FapAnalyser(pick)
-            self.neutral_index = next(i for i, _, lm in tracked if lm is pick)
+            if self.neutral_index is None:
+                self.neutral_index = next(i for i, _, lm in tracked if lm is pick)
 
     # -- frames out ---------------------------------------------------------------------------------
     def _flush(self) -> list[TrackedFrame]:
@@ -149,8 +170,7 @@ class Tracker:
         else:
             raw, residual = self.analyser.values(landmarks)
             confidence = float(np.clip(1.0 - residual / RESIDUAL_ZERO, 0.0, 1.0))
-        values = self._filter(t, raw) if self._filter is not None else raw.copy()
-        values[_ONE_WAY] = np.maximum(values[_ONE_WAY], 0.0)  # NaN (no face) stays NaN
+        values = self._filter(t, raw) if self._filter is not None else raw
         keep = np.isfinite(values)
         frame = FapFrame.from_values(number, {int(n) + 1: float(np.round(values[n])) for n in np.flatnonzero(keep)})
         return TrackedFrame(index, t, frame, count, confidence, landmarks)
@@ -185,6 +205,7 @@ def report(path: str | os.PathLike, info, tracker: Tracker, frames: Iterable[Tra
         "size": [info.width, info.height],
         "scaled_to": list(info.scaled) if info.scaled else None,
         "neutral_frame": tracker.neutral_index,
+        "neutral_pictures": tracker.neutral_pictures,
         "several_faces": sum(1 for f in frames if f.faces > 1),
         "dropped_frames": tracker.dropped,
         "fapu": a.fapu.as_dict() if a is not None else None,

@@ -3,7 +3,8 @@
 :func:`open_video` takes
 
 - any video file FFmpeg reads, decoded with PyAV (the ``track`` extra; FFmpeg's libraries come inside its wheel).
-  Each picture's time is its own presentation time, so a variable frame rate is timed as recorded;
+  Each picture's time is its own presentation time, so a variable frame rate is timed as recorded (an AVI, which
+  stores none, or a file whose times run backwards, is timed by the pictures' count at its frame rate);
 - an image sequence, a pattern with one ``%d`` field (``frames/%04d.png``, numbered from 0 or 1), read with
   imageio at ``fps`` (25 unless given);
 - a camera: ``/dev/videoN`` through FFmpeg's ``v4l2`` input.
@@ -151,13 +152,19 @@ class VideoSource:
     def _iter_av(self) -> Iterator[tuple[float, np.ndarray]]:
         import av
 
-        n, t0 = 0, None
+        n, t0, last = 0, None, None
         size = self.info.scaled or (None, None)
+        # AVI stores no presentation times (what PyAV gives there is guessed, out of order around B-frames): its
+        # pictures are timed by their count; so is any file whose times run backwards, from that picture on
+        counted = self._container.format.name == "avi"
         try:
             for frame in self._container.decode(self._stream):
-                t = frame.time
-                t = n / self.info.fps if t is None else float(t)
+                t = None if counted else frame.time
+                if t is not None and last is not None and float(t) - t0 <= last:
+                    counted, t = True, None
+                t = (t0 or 0.0) + n / self.info.fps if t is None else float(t)
                 t0 = t if t0 is None else t0
+                last = t - t0
                 rgb = frame.to_ndarray(format="rgb24", width=size[0], height=size[1])
                 yield t - t0, rgb
                 n += 1
