@@ -2,9 +2,8 @@
 """Speed of ``fapplay track`` at 640x480, 25 fps, beside its parts, in one run.
 
 The clip: the samples smile, speech and blink_turn back to back (11 s, 275 frames: a smile, speech, blinks and
-head turns), played by fapplay on the built-in head at 640x480 with the nnls solver (ga draws creased brows
-on blink_turn's full blink once the stream also uses mouth FAPs) and kept in ``build/bench_track/`` (made
-once; ``--rebuild`` makes it again). Timed on it, one after the other:
+head turns), played by fapplay on the built-in head at 640x480 and kept in ``build/bench_track/`` (made once;
+``--rebuild`` makes it again). Timed on it, one after the other:
 
 - decode only: the tracker's own source (:func:`fapstream.track.video.open_video`, PyAV), every picture to RGB;
 - MediaPipe FaceMesh alone (``solutions.face_mesh``, 478 landmarks with the iris) on the decoded pictures,
@@ -59,7 +58,7 @@ def make_clip(rebuild: bool = False) -> Path:
     write_fap(fap, frames, FPS, name="+".join(SAMPLES))
     print(f"rendering {clip.relative_to(ROOT)} ({len(frames)} frames) ...", flush=True)
     subprocess.run([sys.executable, "-m", "fapstream", str(fap), "-o", str(clip), "--size", f"{SIZE[0]}x{SIZE[1]}",
-                    "--solver", "nnls", "-q"], check=True)
+                    "-q"], check=True)
     return clip
 
 
