@@ -184,7 +184,7 @@ def test_rigid_head_motion_gives_head_faps_and_no_expression(neutral, pose):
     from fapstream.mpeg4.motion import HEAD_FAPS
     from fapstream.track.analysis import FapAnalyser
 
-    a = FapAnalyser(neutral)
+    a = FapAnalyser(neutral, correct_pose=False)  # the fit's geometry (the correction is of FaceMesh's bias)
     values, residual = a.values(_moved(neutral, *pose))
     pitch, yaw, roll = pose[:3]
     got = values[np.array(HEAD_FAPS) - 1] / AU_DEG
@@ -197,10 +197,11 @@ def test_rigid_head_motion_gives_head_faps_and_no_expression(neutral, pose):
     assert np.isnan(values[[0, 1, 26, 27]]).all()  # high-level records and eyeball thrust: not given
 
 
-def test_neutral_against_itself_is_zero(neutral):
+@pytest.mark.parametrize("correct", [True, False])
+def test_neutral_against_itself_is_zero(neutral, correct):
     from fapstream.track.analysis import FapAnalyser
 
-    a = FapAnalyser(neutral)
+    a = FapAnalyser(neutral, correct_pose=correct)  # the correction's features are all 0 at the neutral
     values, residual = a.values(neutral)
     given = a.numbers - 1
     np.testing.assert_allclose(values[given], 0.0, atol=1e-6)
@@ -212,7 +213,7 @@ def test_chin_down_opens_the_jaw(neutral):
     from fapstream.track.analysis import FapAnalyser
     from fapstream.track.fdp import LANDMARK_OF_FP
 
-    a = FapAnalyser(neutral)
+    a = FapAnalyser(neutral, correct_pose=False)
     moved = neutral.copy()
     moved[LANDMARK_OF_FP["2.1"], 1] += 0.2 * a.fapu.MNS0  # image y is down
     values, _ = a.values(moved)
@@ -230,7 +231,7 @@ def test_iris_moved_gives_the_eyeball_rotation_its_sign(neutral, irises, dx, dy,
     from fapstream.track.analysis import EYE_RADIUS_ES, FapAnalyser
     from fapstream.track.fdp import LANDMARK_OF_FP
 
-    a = FapAnalyser(neutral)
+    a = FapAnalyser(neutral, correct_pose=False)
     moved = neutral.copy()
     step = 0.03 * a.fapu.ES0
     for side in irises:  # iris centres: FP 3.5 (left), 3.6 (right)
@@ -274,7 +275,7 @@ def test_tracker_drops_pictures_on_one_frame_number_and_masks_missing_faces(neut
     small = neutral * 0.5
     seen = iter([[neutral], [jaw], [jaw], [], [jaw, small], [neutral]])
     times = [0.0, 0.04, 0.05, 0.12, 0.16, 0.40]  # 0.05 lands on frame 1 again (a variable rate's jitter)
-    tracker = Tracker(25.0, cutoff=None, detector=lambda rgb: next(seen))
+    tracker = Tracker(25.0, cutoff=None, detector=lambda rgb: next(seen), correct_pose=False)
     picture = np.zeros((8, 8, 3), np.uint8)
     out = list(track_frames(((t, picture) for t in times), tracker))
     assert [f.index for f in out] == list(range(6))
@@ -596,3 +597,34 @@ def test_track_help_shows_the_image_pattern_once_escaped():
     r = run_fapplay("track", "--help")
     assert r.code == 0
     assert "%%" not in r.out and "frames/%04d.png" in r.out
+
+
+@pytest.mark.slow
+def test_the_head_angle_correction_helps_on_a_clip_it_was_not_fitted_on(tmp_path):
+    """FaceMesh reads a dropped jaw and a turned head as a pitch of the skull; the fitted correction
+    (fapstream/data/track_pose.npz, scripts/make_track_pose.py) takes most of it out on a clip of its own: a
+    jaw dropping while the head turns and nods, on the built-in head."""
+    from fapstream import FapFrame, read_fap, write_fap
+    from fapstream.track.tracker import Tracker, track_frames
+    from fapstream.track.video import open_video
+
+    n, lead = 50, 8
+    t = np.linspace(0.0, 1.0, n)
+    frames = [FapFrame.from_values(i, {3: 0.0, 48: 0.0, 49: 0.0}) for i in range(lead)]
+    for i, s in enumerate(t):
+        frames.append(FapFrame.from_values(lead + i, {3: round(450 * np.sin(np.pi * s)),
+                                                      48: round(7 * AU_DEG * np.sin(2 * np.pi * s)),
+                                                      49: round(18 * AU_DEG * s)}))
+    fap = tmp_path / "turn.fap"
+    write_fap(fap, frames, 25.0)
+    r = run_fapplay(fap, "-o", tmp_path / "turn.mp4", "--size", "640x480")
+    assert r.code == 0, r.err
+    truth = np.array([f.values[47:50] for f in read_fap(fap).frames]) / AU_DEG
+    errors = {}
+    for correct in (False, True):
+        with open_video(tmp_path / "turn.mp4") as source:
+            tracker = Tracker(source.info.fps, cutoff=None, correct_pose=correct)
+            got = np.array([f.frame.values[47:50] for f in track_frames(source, tracker)]) / AU_DEG
+            tracker.close()
+        errors[correct] = float(np.sqrt(np.mean((got - truth[:len(got)]) ** 2)))
+    assert errors[True] < 0.8 * errors[False], errors

@@ -9,6 +9,14 @@ distance. For each later frame (:meth:`FapAnalyser.values`):
    onto the neutral's. The rotation is FAPs 48-50 (pitch, yaw, roll, as the player turns the head:
    :func:`fapstream.face.pose.head_angles`); its inverse, with the scale (the face nearer or further), brings
    every landmark back into the neutral's frame, so what is left is the face's own motion.
+   FaceMesh's landmarks do not keep the skull still while the face moves (its model moves them with a dropped
+   jaw or raised brows) and read a head turned 20 degrees as pitched down by 2-4, so the fitted angles are
+   corrected by a linear model of that bias (:data:`POSE_MODEL`, ``fapstream/data/track_pose.npz``): the
+   angles' error as a function of the frame's expression (its linear FAP values from the uncorrected fit) and
+   of the angles' squares and products (:func:`pose_features`), fitted by ``scripts/make_track_pose.py`` on
+   FaceMesh run over the player's own renders of the sample streams and of seeded head turns, both built-in
+   faces, the ridge chosen by leave-one-video-out. The corrected rotation, about the same centre and scale,
+   is what the rest of the frame is read in.
 2. **Linear FAPs**: each mapped FP's displacement from the neutral along its FAP's axis, in its FAPU
    (:class:`fapstream.mpeg4.motion.MotionToFap`): jaw, lips, corners, lids (19-22), brows, cheeks, nose. Depth
    (``z``: jaw thrust, lip push) is FaceMesh's estimate from one picture, the least certain of the three.
@@ -25,12 +33,13 @@ fit, in ES0: the landmarks an expression moves least) says how well the pose exp
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import BankError, FapstreamError
-from ..face.pose import head_angles
+from ..face.pose import head_angles, rotation_matrix
 from ..mpeg4.faps import N_FAPS
 from ..mpeg4.fapu import AU_RAD, Fapu, fapu_from_points
 from ..mpeg4.motion import EYE_FAPS, HEAD_FAPS, THRUST_FAPS, MotionToFap
@@ -41,6 +50,28 @@ from .fdp import BAND, EYES, LANDMARK_OF_FP, RIGID
 # faces; a gaze angle scales with its inverse
 EYE_RADIUS_ES = 0.19
 AXES = np.array([1.0, -1.0, -1.0])  # FaceMesh pixels (x right, y down, z away from the camera negative) to MPEG-4
+
+
+POSE_MODEL = "track_pose.npz"  # in fapstream/data: the head-angle correction (scripts/make_track_pose.py)
+
+
+def pose_features(angles_deg: np.ndarray, expression: np.ndarray) -> np.ndarray:
+    """(F,) what the head-angle correction reads of a frame: its linear FAP values (``expression``, FAPU, as
+    :class:`~fapstream.mpeg4.motion.MotionToFap` orders them) in units of 1024 (the FAPU's own distance), then
+    the fitted (pitch, yaw, roll) in tens of degrees, their squares and their products. All 0 at the neutral."""
+    q = np.asarray(angles_deg, float) / 10.0
+    return np.concatenate([np.asarray(expression, float) / 1024.0,
+                           q, q * q, [q[0] * q[1], q[0] * q[2], q[1] * q[2]]])
+
+
+@functools.lru_cache(maxsize=1)
+def pose_model() -> tuple[np.ndarray, tuple[int, ...]]:
+    """(W (F, 3): features -> (pitch, yaw, roll) correction in degrees, the linear FAP numbers it was fitted
+    for), from the package's data."""
+    from importlib import resources
+
+    with resources.files("fapstream").joinpath("data", POSE_MODEL).open("rb") as fh, np.load(fh) as z:
+        return np.asarray(z["weights"], float), tuple(int(n) for n in z["faps"])
 
 
 def face_axes(landmarks: np.ndarray) -> np.ndarray:
@@ -68,7 +99,7 @@ class Pose:
 class FapAnalyser:
     """FAP values of one face's frames against its ``neutral`` landmarks (478, 3), FaceMesh pixels."""
 
-    def __init__(self, neutral: np.ndarray):
+    def __init__(self, neutral: np.ndarray, correct_pose: bool = True):
         neutral = np.asarray(neutral, float)
         if neutral.shape != (N_LANDMARKS, 3) or not np.isfinite(neutral).all():
             raise ValueError(f"neutral: expected ({N_LANDMARKS}, 3) finite landmarks, got {neutral.shape}")
@@ -86,6 +117,13 @@ class FapAnalyser:
         self._band = np.isin(self._rigid, BAND)
         self._eye_radius = EYE_RADIUS_ES * self.fapu.ES0
         self._iris_rest = {s: self._iris_offset(self.neutral, s) for s in EYES}
+        self._pose_model = None
+        if correct_pose:
+            weights, faps = pose_model()
+            if faps != tuple(self.linear.numbers.tolist()):
+                raise FapstreamError(f"{POSE_MODEL}: fitted for other FAPs than the FDP map gives; make it again "
+                                     "(scripts/make_track_pose.py)")
+            self._pose_model = weights
         # which FAPs a frame carries: the linear ones the map reaches, the head and the eyeballs
         self.numbers = np.array(sorted({*self.linear.numbers.tolist(), *HEAD_FAPS, *(n for e in EYE_FAPS for n in e)}),
                                 np.intp)
@@ -111,17 +149,28 @@ class FapAnalyser:
         residual = float(np.sqrt(np.mean(miss)) / (scale * self.fapu.ES0))
         return Pose(R, scale, c, residual)
 
+    def _linear_values(self, face: np.ndarray, pose: Pose, rotation: np.ndarray) -> np.ndarray:
+        """The linear FAP values (FAPU, :attr:`linear` order) of a frame read with ``rotation``."""
+        local = (face[self._landmarks] - pose.centre) @ rotation / pose.scale + self._rest_centre
+        return self.linear.values(local - self.neutral[self._landmarks])
+
     def values(self, landmarks: np.ndarray) -> tuple[np.ndarray, float]:
         """((68,) FAP values in FAPU, unrounded, NaN for the FAPs the analysis does not give; the pose fit's
         residual in ES0) of one frame's landmarks (478, 3), FaceMesh pixels."""
         face = face_axes(landmarks)
         pose = self.pose(face)
+        rotation = pose.rotation
+        linear = self._linear_values(face, pose, rotation)
+        if self._pose_model is not None:
+            angles = np.degrees(head_angles(rotation))
+            angles = angles + pose_features(angles, linear) @ self._pose_model
+            rotation = rotation_matrix(*np.radians(angles))
+            linear = self._linear_values(face, pose, rotation)
         # the frame in the neutral's frame: head motion and distance removed
-        local = (face - pose.centre) @ pose.rotation / pose.scale + self._rest_centre
+        local = (face - pose.centre) @ rotation / pose.scale + self._rest_centre
         out = np.full(N_FAPS, np.nan)
-        disp = local[self._landmarks] - self.neutral[self._landmarks]
-        out[self.linear.numbers - 1] = self.linear.values(disp)
-        out[np.array(HEAD_FAPS) - 1] = head_angles(pose.rotation) / AU_RAD
+        out[self.linear.numbers - 1] = linear
+        out[np.array(HEAD_FAPS) - 1] = head_angles(rotation) / AU_RAD
         # the eyes move together: one gaze from both, the eye seen wider (the one the head turns toward) counting more
         v, weight = np.zeros(3), 0.0
         for side, (_, outer, inner) in EYES.items():

@@ -69,6 +69,7 @@ class Tracker:
     cutoff: float | None = DEFAULT_CUTOFF
     beta: float = DEFAULT_BETA
     max_faces: int = 4
+    correct_pose: bool = True  # the head-angle correction of FaceMesh's bias (:class:`.analysis.FapAnalyser`)
     detector: Callable | None = None  # pictures -> list of (478, 3) faces, largest first (FaceMesh.faces)
     analyser: FapAnalyser | None = field(default=None, init=False)
     neutral_index: int | None = field(default=None, init=False)
@@ -147,7 +148,7 @@ class Tracker:
         elif final:
             raise FapstreamError("no face found in any picture (expected a video of a face)")
         if pick is not None:
-            self.analyser = FapAnalyser(pick)
+            self.analyser = FapAnalyser(pick, correct_pose=self.correct_pose)
             if self.neutral_index is None:
                 self.neutral_index = next(i for i, _, lm in tracked if lm is pick)
 
