@@ -15,8 +15,9 @@ distance. For each later frame (:meth:`FapAnalyser.values`):
    angles' error as a function of the frame's expression (its linear FAP values from the uncorrected fit) and
    of the angles' squares and products (:func:`pose_features`), fitted by ``scripts/make_track_pose.py`` on
    FaceMesh run over the player's own renders of the sample streams and of seeded head turns, both built-in
-   faces, the ridge chosen by leave-one-video-out. The corrected rotation, about the same centre and scale,
-   is what the rest of the frame is read in.
+   faces, the ridge chosen by leave-one-video-out. The corrected angles are the head FAPs; the rest of the
+   frame is read with the fitted rotation, in which FaceMesh's landmarks of the face moved along with those of
+   the skull (read with the corrected one, the jaw's thrust is lost: r 0.75-0.87 against the truth -> 0.1).
 2. **Linear FAPs**: each mapped FP's displacement from the neutral along its FAP's axis, in its FAPU
    (:class:`fapstream.mpeg4.motion.MotionToFap`): jaw, lips, corners, lids (19-22), brows, cheeks, nose. Depth
    (``z``: jaw thrust, lip push) is FaceMesh's estimate from one picture, the least certain of the three.
@@ -39,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import BankError, FapstreamError
-from ..face.pose import head_angles, rotation_matrix
+from ..face.pose import head_angles
 from ..mpeg4.faps import N_FAPS
 from ..mpeg4.fapu import AU_RAD, Fapu, fapu_from_points
 from ..mpeg4.motion import EYE_FAPS, HEAD_FAPS, THRUST_FAPS, MotionToFap
@@ -159,18 +160,16 @@ class FapAnalyser:
         residual in ES0) of one frame's landmarks (478, 3), FaceMesh pixels."""
         face = face_axes(landmarks)
         pose = self.pose(face)
-        rotation = pose.rotation
-        linear = self._linear_values(face, pose, rotation)
+        linear = self._linear_values(face, pose, pose.rotation)
+        angles = head_angles(pose.rotation)
         if self._pose_model is not None:
-            angles = np.degrees(head_angles(rotation))
-            angles = angles + pose_features(angles, linear) @ self._pose_model
-            rotation = rotation_matrix(*np.radians(angles))
-            linear = self._linear_values(face, pose, rotation)
-        # the frame in the neutral's frame: head motion and distance removed
-        local = (face - pose.centre) @ rotation / pose.scale + self._rest_centre
+            angles = angles + np.radians(pose_features(np.degrees(angles), linear) @ self._pose_model)
+        # the frame in the neutral's frame: head motion and distance removed (by the fit: FaceMesh moves the skull's
+        # landmarks with the face, and the face's own landmarks with them, so the expression reads truest there)
+        local = (face - pose.centre) @ pose.rotation / pose.scale + self._rest_centre
         out = np.full(N_FAPS, np.nan)
         out[self.linear.numbers - 1] = linear
-        out[np.array(HEAD_FAPS) - 1] = head_angles(rotation) / AU_RAD
+        out[np.array(HEAD_FAPS) - 1] = angles / AU_RAD
         # the eyes move together: one gaze from both, the eye seen wider (the one the head turns toward) counting more
         v, weight = np.zeros(3), 0.0
         for side, (_, outer, inner) in EYES.items():
