@@ -40,6 +40,7 @@ _EXPORTS = {
     "load_bank": "bank.sources",
     "Bank": "bank.bank",
     "render_clip": "render.clip",
+    "track_video": "pipeline.track",
     "FapstreamError": "errors",
     "ConfigError": "errors",
     "FapFormatError": "errors",

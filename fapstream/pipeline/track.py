@@ -82,8 +82,7 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
     (a video's is its own); ``max_side``: the longest side pictures are scaled down to. ``on_frame(frame, fps)``
     gets each frame as it is tracked, and ``on_end()`` is called after the last one, before anything is written (a
     live sender finishes there: if it fails, nothing is written); ``progress(pictures)`` is called as pictures are
-    read. A camera is read until
-    Ctrl-C, which ends it cleanly: what was tracked is written."""
+    read. A camera is read until Ctrl-C, which ends it cleanly: what was tracked is written."""
     from ..mpeg4.timeline import check_fps
     from ..track.tracker import DEFAULT_CUTOFF, Tracker, track_frames
     from ..track.tracker import report as make_report
