@@ -32,3 +32,24 @@ def test_megamind_is_tracked_and_its_stream_plays(tmp_path):
     played = run_fapplay(tmp_path / "m.fap", "-o", tmp_path / "m.mp4", "--frames", "100:125", "--size", "320x240")
     assert played.code == 0, played.err
     assert (tmp_path / "m.mp4").stat().st_size > 1000
+
+
+def test_a_photograph_is_tracked(tmp_path):
+    """scikit-image's astronaut.png (a real photograph, 512x512): one picture, tracked, its FPs on the face."""
+    skimage = pytest.importorskip("skimage")
+    import numpy as np
+
+    from fapstream.track.facemesh import FaceMesh
+    from fapstream.track.video import open_video
+
+    photo = os.path.join(os.path.dirname(skimage.__file__), "data", "astronaut.png")
+    r = run_fapplay("track", photo, "-o", tmp_path / "a.fap", "--json-report", tmp_path / "r.json")
+    assert r.code == 0, r.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert (report["frames"], report["tracked_frames"]) == (1, 1)
+    with open_video(photo) as source, FaceMesh() as mesh:
+        (_, rgb), = list(source)
+        lm = mesh(rgb)
+    # the face is in the picture's upper middle (the astronaut's head), the chin below the eyes
+    assert 150 < lm[:, 0].mean() < 300 and 50 < lm[:, 1].mean() < 250
+    assert lm[152, 1] > lm[33, 1] and np.ptp(lm[:, 0]) > 60
