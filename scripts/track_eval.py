@@ -562,7 +562,7 @@ def megamind(args, img: Path) -> dict:
                               "frames": n_played}, "sheet_pictures": picks, "sheet_bytes": size}
 
 
-def astronaut(args) -> dict:
+def astronaut(args, img: Path) -> dict:
     """scikit-image's astronaut.png as a one-picture sequence, when scikit-image is installed."""
     try:
         import skimage  # noqa: F401
@@ -571,12 +571,21 @@ def astronaut(args) -> dict:
         return {"skipped": "scikit-image is not installed in the venv"}
     from PIL import Image
 
+    from fapstream.pipeline.track import draw_overlay
+    from fapstream.track.facemesh import FaceMesh
+
     folder = args.work / "astronaut"
     folder.mkdir(parents=True, exist_ok=True)
-    Image.fromarray(data.astronaut()).save(folder / "0000.png")
+    photo = data.astronaut()
+    Image.fromarray(photo).save(folder / "0000.png")
     _, rep = track(folder / "%04d.png", "astronaut", args.cutoff, args)
+    with FaceMesh() as mesh:  # the overlay as the tracker draws it, on the still itself
+        picture = draw_overlay(photo, mesh(photo), "astronaut.png")
+    out = img / "track_astronaut.png"
+    Image.fromarray(picture).crop((96, 0, 416, 320)).quantize(colors=256).save(out, optimize=True)
     return {"frames": rep["frames"], "tracked_frames": rep["tracked_frames"],
-            "coverage": rep["tracked_frames"] / rep["frames"]}
+            "coverage": rep["tracked_frames"] / rep["frames"],
+            "picture": str(out.relative_to(ROOT)) if out.is_relative_to(ROOT) else str(out)}
 
 
 # -- output ---------------------------------------------------------------------------------------------------------
@@ -697,7 +706,11 @@ def markdown(result: dict) -> str:
             lines.append(f"| {name} | {h['pitch']:.2f} | {h['yaw']:.2f} | {h['roll']:.2f} | {h['overall']:.2f} "
                          f"| {c['pitch_mean_error']:+.2f} | {eyes[0]} | {eyes[1]} |")
     aa = result["astronaut"]
-    lines += ["", f"astronaut.png: {'skipped (' + aa['skipped'] + ')' if 'skipped' in aa else aa}.", ""]
+    if "skipped" in aa:
+        lines += ["", f"astronaut.png: skipped ({aa['skipped']}).", ""]
+    else:
+        lines += ["", f"scikit-image's astronaut.png (a photograph, one picture): {aa['tracked_frames']} of "
+                  f"{aa['frames']} tracked; overlay `{aa['picture']}`.", ""]
     return "\n".join(lines)
 
 
@@ -772,7 +785,7 @@ def main(argv=None) -> int:
         mm = result["megamind"]
         result["coverage"].append({"video": "Megamind.avi", **{k: mm[k] for k in ("frames", "tracked_frames",
                                                                                   "neutral_frame", "coverage")}})
-    result["astronaut"] = astronaut(args)
+    result["astronaut"] = astronaut(args, img)
     seg = segs[min(1, len(segs) - 1)]
     result["pictures"] = {"roundtrip_frames": roundtrip_sheet(seg, faces, args, img / "track_roundtrip.png"),
                           "roundtrip_segment": seg["stream"].name, "curves_segment": seg["stream"].name}
