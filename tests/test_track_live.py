@@ -189,6 +189,8 @@ def test_the_browser_viewer_shows_the_face_move_while_track_sends(slow_clip, tmp
             assert r.code == 0, r.err
             last = len(read_fap(fap).frames) - 1
             page.wait_for_function(f"window.fapstream.frame === {last}", timeout=10_000)
+            # the frame number is set before the picture is drawn: two animation frames later it is on the canvas
+            page.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
             final = canvas_pixels(page)
             drawn = [(n, source) for n, source, t in page.evaluate("window.drawn") if t / 1000.0 < sent]
         finally:
@@ -202,7 +204,8 @@ def test_the_browser_viewer_shows_the_face_move_while_track_sends(slow_clip, tmp
     change = _changed(rest, final)
     print(f"the page drew {len(drawn)} of {last + 1} frames while track sent; the smile changed {change:.1%} of "
           "the picture")
-    assert change > 0.02, f"the smile changed {change:.2%} of the picture"
+    # the smile alone (the head held still: the tracker's head-angle correction) changes about 1.5 % of the pixels
+    assert change > 0.007, f"the smile changed {change:.2%} of the picture"
 
 
 def _free_port() -> int:

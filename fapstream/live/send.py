@@ -1,6 +1,6 @@
-"""Sending a stream to a running ``fapplay serve``: a .fap file's frames in real time to ``/ingest``, and its
-sound first, for the viewers to play in step (what ``fapplay say --to URL`` does); or frames as they are made
-(:class:`FrameSender`: what ``fapplay track --to URL`` does, a frame as soon as it is tracked)."""
+"""Sending a stream to a running ``fapplay serve``: frames to ``/ingest`` in real time as they are made
+(:class:`FrameSender`: ``fapplay track --to URL``, a frame as soon as it is tracked), or a .fap file's frames with
+its sound first, for the viewers to play in step (:func:`send_stream`: ``fapplay say --to URL``), through it."""
 
 from __future__ import annotations
 
@@ -23,66 +23,35 @@ log = logging.getLogger("fapstream.live")
 def send_stream(url: str, fap_path: str, wav_path: str | None = None, token: str | None = None) -> int:
     """Send ``fap_path``'s frames to ``url`` (ws://HOST:PORT/ingest) at the stream's frame rate, after the audio
     ``wav_path`` (announced to start at the first frame); returns the frames sent."""
-    require_aiohttp()
-    if not url.startswith(("ws://", "wss://")):
-        raise FapstreamError(f"server {url}: expected a WebSocket URL such as ws://127.0.0.1:8765/ingest")
     stream = read_fap(fap_path)
     audio = None
     if wav_path is not None:
         with open(wav_path, "rb") as f:
             audio = f.read()
-    try:
-        return asyncio.run(_send(url, stream, audio, token, os.path.basename(fap_path)))
-    except OSError as e:  # aiohttp's connection errors are OSErrors
-        raise FapstreamError(f"server {url}: cannot connect ({one_line(str(e))}); is fapplay serve running there?") \
-            from None
-
-
-async def _send(url: str, stream, audio: bytes | None, token: str | None, name: str) -> int:
-    import aiohttp
-
-    frames = stream.frames
-    if not frames:
+    if not stream.frames:
         return 0
-    fps = stream.header.fps
-    headers = {TOKEN_HEADER: token} if token else None
-    async with aiohttp.ClientSession() as session:
-        try:
-            ws = await session.ws_connect(url, headers=headers, max_msg_size=1 << 20)
-        except aiohttp.WSServerHandshakeError as e:
-            raise FapstreamError(f"server {url}: the server refused the connection ({e.status} {e.message})") from None
-        async with ws:
-            async def replies():  # the server answers only with errors: show them as they come
-                async for msg in ws:
-                    if msg.type == aiohttp.WSMsgType.TEXT:
-                        log.warning("%s", json.loads(msg.data).get("message", msg.data))
-
-            reader = asyncio.create_task(replies())
-            await ws.send_str(f"2.1 {name} {fps:g} {len(frames)}")
-            if audio is not None:
-                await ws.send_str(json.dumps({"type": "audio", "frame": frames[0].number}))
-                await ws.send_bytes(audio)
-            t0 = time.perf_counter()
-            first = frames[0].number
-            for f in frames:
-                await asyncio.sleep(max(0.0, t0 + (f.number - first) / fps - time.perf_counter()))
-                await ws.send_str(format_frame(f))
-            await asyncio.sleep(0.2)  # let the last error replies arrive
-            reader.cancel()
-    return len(frames)
+    with FrameSender(url, os.path.basename(fap_path), token=token, audio=audio,
+                     nframes=len(stream.frames)) as sender:
+        for frame in stream.frames:
+            sender.send(frame, stream.header.fps)
+    return sender.sent
 
 
 class FrameSender:
     """Frames to ``url`` (ws://HOST:PORT/ingest) as they are made: :meth:`send` queues one and returns at once, a
     thread of its own sends them, each at its time on the stream's clock (frame number / fps after the first)
-    and never before it is made. Use as a context manager: leaving waits for the queue to drain; an error
-    connecting or sending is raised by :meth:`send` or on leaving."""
+    and never before it is made. ``audio`` (a WAV's bytes) goes ahead of the first frame, for the viewers to play
+    in step; ``nframes``: the stream's length, when known. Use as a context manager: leaving waits for the queue
+    to drain; an error connecting or sending is raised by :meth:`send` or on leaving. ``fapplay say --to`` and
+    ``fapplay track --to`` both send through it."""
 
-    def __init__(self, url: str, name: str, token: str | None = None):
+    def __init__(self, url: str, name: str, token: str | None = None, audio: bytes | None = None,
+                 nframes: int = 0):
         require_aiohttp()
         if not url.startswith(("ws://", "wss://")):
             raise FapstreamError(f"server {url}: expected a WebSocket URL such as ws://127.0.0.1:8765/ingest")
         self.url, self.name, self.token = url, name, token
+        self.audio, self.nframes = audio, int(nframes)  # the sound, sent ahead of the first frame; the count, if known
         self.sent = 0
         self._connected = False
         self._done = threading.Event()
@@ -155,7 +124,10 @@ class FrameSender:
                         break
                     frame, fps = item
                     if t0 is None:
-                        await ws.send_str(f"2.1 {self.name} {fps:g} 0")
+                        await ws.send_str(f"2.1 {self.name} {fps:g} {self.nframes}")
+                        if self.audio is not None:  # announced to start at the first frame
+                            await ws.send_str(json.dumps({"type": "audio", "frame": frame.number}))
+                            await ws.send_bytes(self.audio)
                         t0, first = time.perf_counter(), frame.number
                     await asyncio.sleep(max(0.0, t0 + (frame.number - first) / fps - time.perf_counter()))
                     await ws.send_str(format_frame(frame))
