@@ -111,7 +111,7 @@ def samples_of(lms: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, np.ndarr
         face = face_axes(lms[i])
         pose = a.pose(face)
         angles = np.degrees(head_angles(pose.rotation))
-        X.append(pose_features(angles, a._linear_values(face, pose, pose.rotation)))
+        X.append(pose_features(angles, a.linear_values(face, pose, pose.rotation)))
         Y.append(truth[i, 47:50] / DEG - angles)
     return np.array(X), np.array(Y)
 

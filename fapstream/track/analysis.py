@@ -150,8 +150,9 @@ class FapAnalyser:
         residual = float(np.sqrt(np.mean(miss)) / (scale * self.fapu.ES0))
         return Pose(R, scale, c, residual)
 
-    def _linear_values(self, face: np.ndarray, pose: Pose, rotation: np.ndarray) -> np.ndarray:
-        """The linear FAP values (FAPU, :attr:`linear` order) of a frame read with ``rotation``."""
+    def linear_values(self, face: np.ndarray, pose: Pose, rotation: np.ndarray) -> np.ndarray:
+        """The linear FAP values (FAPU, in :attr:`linear`'s order) of a frame (MPEG-4 axes) read with ``rotation``
+        about ``pose``'s centre and scale: what the head-angle correction's features are made of."""
         local = (face[self._landmarks] - pose.centre) @ rotation / pose.scale + self._rest_centre
         return self.linear.values(local - self.neutral[self._landmarks])
 
@@ -160,7 +161,7 @@ class FapAnalyser:
         residual in ES0) of one frame's landmarks (478, 3), FaceMesh pixels."""
         face = face_axes(landmarks)
         pose = self.pose(face)
-        linear = self._linear_values(face, pose, pose.rotation)
+        linear = self.linear_values(face, pose, pose.rotation)
         angles = head_angles(pose.rotation)
         if self._pose_model is not None:
             angles = angles + np.radians(pose_features(np.degrees(angles), linear) @ self._pose_model)
