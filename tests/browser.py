@@ -238,21 +238,21 @@ def render_glb(glb_path, time_s: float, camera_pose, yfov: float, aspect: float,
                                        timeout=timeout * 1000)
             except Exception as exc:  # Playwright's TimeoutError (or Error: the page went away)
                 raise AssertionError(f"the page rendered nothing within {timeout:g} s ({exc.__class__.__name__})"
-                                     + _console(log)) from None
+                                     + console_lines(log)) from None
             error = page.evaluate("window.__frameError")
             if error:
-                raise AssertionError(f"the page failed: {error}" + _console(log))
+                raise AssertionError(f"the page failed: {error}" + console_lines(log))
             page_info = page.evaluate("window.__info")
             data_url = page.evaluate("document.getElementById('frame').toDataURL('image/png')")
         finally:
             context.close()
     png = base64.b64decode(data_url.split(",", 1)[1])
     pixels = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-    assert pixels.shape == (h, w, 3), f"canvas is {pixels.shape}, asked for {(h, w, 3)}" + _console(log)
+    assert pixels.shape == (h, w, 3), f"canvas is {pixels.shape}, asked for {(h, w, 3)}" + console_lines(log)
     return (pixels, page_info) if info else pixels
 
 
-def _console(log: list[str]) -> str:
+def console_lines(log: list[str]) -> str:
     """The page's console lines, for an error message."""
     return ("\npage console:\n  " + "\n  ".join(log)) if log else "\n(page console empty)"
 
@@ -268,3 +268,28 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
     union = np.logical_or(a, b).sum()
     return 1.0 if union == 0 else float(np.logical_and(a, b).sum() / union)
+
+
+def open_viewer(url: str, query: str, size: tuple[int, int], timeout: float = 45.0, fail_on_error: bool = True):
+    """(context, page, console log) with the live viewer open at ``url?query`` in a ``size`` (w, h) viewport and
+    ready (its glb loaded, the hello in); ``fail_on_error`` False also returns a viewer that failed (its
+    ``window.fapstream.error`` set), for a test that expects it to. The log keeps the console and HTTP errors."""
+    log: list[str] = []
+    context = get_browser().new_context(viewport={"width": size[0], "height": size[1]}, device_scale_factor=1)
+    page = context.new_page()
+    page.on("console", lambda m: log.append(f"console.{m.type}: {m.text}"))
+    page.on("pageerror", lambda e: log.append(f"pageerror: {e}"))
+    page.on("response", lambda r: r.status >= 400 and log.append(f"HTTP {r.status}: {r.url}"))
+    try:
+        page.goto(f"{url}?{query}", timeout=timeout * 1000)
+        page.wait_for_function("window.fapstream && (window.fapstream.ready || window.fapstream.error)",
+                               timeout=timeout * 1000)
+    except Exception as exc:  # Playwright's TimeoutError
+        context.close()
+        raise AssertionError(f"the viewer was neither ready nor failed within {timeout:g} s "
+                             f"({exc.__class__.__name__})" + console_lines(log)) from None
+    error = page.evaluate("window.fapstream.error")
+    if error and fail_on_error:
+        context.close()
+        raise AssertionError(f"the viewer failed: {error}" + console_lines(log))
+    return context, page, log

@@ -14,18 +14,24 @@ from /bank.glb and the server goes on.
 
 from __future__ import annotations
 
-import asyncio
 import json
 import os
 import struct
-import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 from avatars import write_avatar
-from browser import browser_missing, canvas_pixels, get_browser, iou, silhouette, skip_unless_live_viewer
-from live_server import ClientThread
+from browser import (
+    browser_missing,
+    canvas_pixels,
+    console_lines,
+    iou,
+    open_viewer,
+    silhouette,
+    skip_unless_live_viewer,
+)
+from live_server import Viewer, ws_url
 
 pytestmark = pytest.mark.slow
 
@@ -75,50 +81,6 @@ def glb_avatar(avatars):
     return avatars("glb")
 
 
-class Listener(ClientThread):
-    """A /ws client of its own (``query``: e.g. ``?weights=arkit``) keeping its hello and every frame message by the
-    server's frame number, until :meth:`stop`."""
-
-    def __init__(self, base_url: str, query: str = ""):
-        super().__init__()
-        self.url = base_url.replace("http://", "ws://").rstrip("/") + "/ws" + query
-        self.hello: dict | None = None
-        self.frames: dict[int, dict] = {}
-        self._quit = threading.Event()
-
-    async def _run(self):
-        import aiohttp
-
-        async with aiohttp.ClientSession() as session, session.ws_connect(self.url) as ws:
-            self.hello = await ws.receive_json(timeout=60)
-            self.connected.set()
-            while not self._quit.is_set():
-                try:
-                    msg = await ws.receive(timeout=0.2)
-                except asyncio.TimeoutError:
-                    continue
-                if msg.type != aiohttp.WSMsgType.TEXT:
-                    break
-                frame = json.loads(msg.data)
-                if frame.get("type") == "frame":
-                    self.frames[frame["frame"]] = frame
-
-    def stop(self):
-        self._quit.set()
-        self.join(10)
-        if self.error is not None:
-            raise self.error
-
-    def wait(self, n: int, timeout: float = 30.0) -> None:
-        """Until ``n`` frames are in."""
-        import time
-
-        end = time.monotonic() + timeout
-        while len(self.frames) < n and time.monotonic() < end and self.is_alive():
-            time.sleep(0.05)
-        assert len(self.frames) >= n, f"{len(self.frames)} frames in {timeout:g} s (error: {self.error})"
-
-
 def _get(url: str) -> tuple[int, bytes, str | None]:
     """(status, body, Content-Type) of a GET (plain urllib: Playwright's sync API holds this thread's event loop)."""
     import urllib.error
@@ -129,28 +91,6 @@ def _get(url: str) -> tuple[int, bytes, str | None]:
             return r.status, r.read(), r.headers.get("Content-Type")
     except urllib.error.HTTPError as e:
         return e.code, e.read(), e.headers.get("Content-Type")
-
-
-def _console(log: list[str]) -> str:
-    return ("\npage console:\n  " + "\n  ".join(log)) if log else "\n(page console empty)"
-
-
-def _open_viewer(url: str, query: str, timeout: float = 90.0):
-    """(context, page, console log) with the viewer open at ``url?query``, ready or failed."""
-    log: list[str] = []
-    context = get_browser().new_context(viewport={"width": SIZE[0], "height": SIZE[1]}, device_scale_factor=1)
-    page = context.new_page()
-    page.on("console", lambda m: log.append(f"console.{m.type}: {m.text}"))
-    page.on("pageerror", lambda e: log.append(f"pageerror: {e}"))
-    try:
-        page.goto(f"{url}?{query}", timeout=timeout * 1000)
-        page.wait_for_function("window.fapstream && (window.fapstream.ready || window.fapstream.error)",
-                               timeout=timeout * 1000)
-    except Exception as exc:  # Playwright's TimeoutError
-        context.close()
-        raise AssertionError(f"the viewer was neither ready nor failed within {timeout:g} s "
-                             f"({exc.__class__.__name__})" + _console(log)) from None
-    return context, page, log
 
 
 PAUSE_AT = """([wanted, ms]) => new Promise((done, fail) => {
@@ -173,7 +113,7 @@ def _paused_at(page, wanted, log) -> tuple[int, np.ndarray, dict]:
     try:
         n = page.evaluate(PAUSE_AT, [list(wanted), 60_000])
     except Exception as exc:  # Playwright's Error, with the page's message
-        raise AssertionError(f"the page never paused: {exc}" + _console(log)) from None
+        raise AssertionError(f"the page never paused: {exc}" + console_lines(log)) from None
     img = canvas_pixels(page)
     morphs = page.evaluate("window.fapstream.morphs()")
     assert page.evaluate("window.fapstream.frame") == n, "a paused page drew another frame"
@@ -242,20 +182,20 @@ def test_the_viewer_shows_the_avatar_driven_live_by_a_fap_stream(fmt, avatars, t
     word = str(avatar.path) if fmt == "glb" else str(bank_path)
     settings = RenderSettings(width=SIZE[0], height=SIZE[1], background=BG, shading="fast")
     with running_server(str(SMILE), PlayOptions(bank=word), loop=True) as srv:
-        listener = Listener(srv.url)
+        listener = Viewer(ws_url(srv.url))
         listener.start()
         assert listener.connected.wait(60) and listener.hello is not None, listener.error
         assert listener.hello["avatar"]["file"] == avatar.path.name
-        context, page, log = _open_viewer(srv.url, f"bg=00ff00&overlay=0&aa=0&w={SIZE[0]}&h={SIZE[1]}")
+        context, page, log = open_viewer(srv.url, f"bg=00ff00&overlay=0&aa=0&w={SIZE[0]}&h={SIZE[1]}", SIZE,
+                                         timeout=90.0)
         try:
-            assert page.evaluate("window.fapstream.error") is None, _console(log)
             rest_n, rest_img, rest_morphs = _paused_at(page, NEUTRAL, log)
             smile_n, smile_img, smile_morphs = _paused_at(page, SMILING, log)
         finally:
             context.close()
             listener.stop()
     Image.fromarray(np.concatenate([rest_img, smile_img], axis=1)).save(tmp_path / "neutral_smile.png")
-    rest_msg, smile_msg = listener.frames.get(rest_n), listener.frames.get(smile_n)
+    rest_msg, smile_msg = listener.by_number.get(rest_n), listener.by_number.get(smile_n)
     assert rest_msg is not None and smile_msg is not None, f"the /ws client missed frame {rest_n} or {smile_n}"
 
     # the page's influences are the drawn frame's weights on the file's own targets
@@ -305,7 +245,7 @@ def test_a_viewer_asking_for_arkit_weights_gets_52_names_per_frame(which, glb_av
     avatar, bank, bank_path = glb_avatar
     word = str(bank_path) if which == "avatar" else "default"
     with running_server(str(SMILE), PlayOptions(bank=word), loop=True) as srv:
-        plain, arkit = Listener(srv.url), Listener(srv.url, "?weights=arkit")
+        plain, arkit = Viewer(ws_url(srv.url)), Viewer(ws_url(srv.url, query="?weights=arkit"))
         plain.start(), arkit.start()
         try:
             assert arkit.connected.wait(60) and arkit.hello is not None, arkit.error
@@ -315,14 +255,14 @@ def test_a_viewer_asking_for_arkit_weights_gets_52_names_per_frame(which, glb_av
     info = arkit.hello["arkit"]
     assert info["names"] == list(ARKIT_NAMES) and len(info["names"]) == 52
     assert ("fitted" in info["source"] and "ict@rig" in info["source"]) == (which == "default"), info["source"]
-    frames = sorted(arkit.frames.values(), key=lambda f: f["frame"])
+    frames = sorted(arkit.by_number.values(), key=lambda f: f["frame"])
     assert len(frames) >= 80
     for f in frames:
         a = f["arkit"]
         assert list(a["weights"]) == list(ARKIT_NAMES), f["frame"]
         assert all(0.0 <= v <= 1.0 for v in a["weights"].values()), f["frame"]
         assert np.shape(a["head"]) == (3,) and np.shape(a["eyes"]) == (2, 3)
-    assert plain.frames and all("arkit" not in f for f in plain.frames.values()), "a plain viewer got ARKit weights"
+    assert plain.frames and all("arkit" not in f for f in plain.frames), "a plain viewer got ARKit weights"
     smile = max(f["arkit"]["weights"]["mouthSmileLeft"] for f in frames)
     rest = min(f["arkit"]["weights"]["mouthSmileLeft"] for f in frames)
     print(f"{which}: {info['source']}; mouthSmileLeft {rest:.3f} .. {smile:.3f} over {len(frames)} frames")
@@ -392,11 +332,11 @@ def test_an_avatar_file_changed_or_gone_after_the_start_is_one_line_and_the_serv
         stats = _get(srv.url + "stats")
         page_error = None
         if browser_missing() is None:  # the page says the same line
-            context, page, log = _open_viewer(srv.url, "overlay=0")
+            context, page, log = open_viewer(srv.url, "overlay=0", SIZE, timeout=90.0, fail_on_error=False)
             page_error = page.evaluate("window.fapstream.error")
             context.close()
             assert "no such avatar file" in (page_error or ""), page_error
-        viewer = Listener(srv.url)
+        viewer = Viewer(ws_url(srv.url))
         viewer.start()
         assert viewer.connected.wait(30), viewer.error
         viewer.stop()

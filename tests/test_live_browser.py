@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from browser import canvas_pixels, get_browser, iou, silhouette, skip_unless_live_viewer
+from browser import canvas_pixels, console_lines, iou, open_viewer, silhouette, skip_unless_live_viewer
 from live_server import ClientThread
 
 pytestmark = pytest.mark.slow
@@ -31,33 +31,6 @@ PASSES = 2
 @pytest.fixture(autouse=True)
 def _needs_browser_and_aiohttp():
     skip_unless_live_viewer()
-
-
-def _open_viewer(url: str, query: str, timeout: float = 45.0):
-    """(context, page, console log) with the viewer open at ``url?query`` and ready (glb loaded, hello in)."""
-    log: list[str] = []
-    context = get_browser().new_context(viewport={"width": SIZE[0], "height": SIZE[1]}, device_scale_factor=1)
-    page = context.new_page()
-    page.on("console", lambda m: log.append(f"console.{m.type}: {m.text}"))
-    page.on("pageerror", lambda e: log.append(f"pageerror: {e}"))
-    page.on("response", lambda r: r.status >= 400 and log.append(f"HTTP {r.status}: {r.url}"))
-    try:
-        page.goto(f"{url}?{query}", timeout=timeout * 1000)
-        page.wait_for_function("window.fapstream && (window.fapstream.ready || window.fapstream.error)",
-                               timeout=timeout * 1000)
-    except Exception as exc:  # Playwright's TimeoutError
-        context.close()
-        raise AssertionError(f"the viewer was not ready within {timeout:g} s ({exc.__class__.__name__})"
-                             + _console(log)) from None
-    error = page.evaluate("window.fapstream.error")
-    if error:
-        context.close()
-        raise AssertionError(f"the viewer failed: {error}" + _console(log))
-    return context, page, log
-
-
-def _console(log: list[str]) -> str:
-    return ("\npage console:\n  " + "\n  ".join(log)) if log else "\n(page console empty)"
 
 
 class Pusher(ClientThread):
@@ -126,7 +99,7 @@ def _compare(ours: np.ndarray, theirs: np.ndarray, what: str, log) -> float:
     """The silhouette IoU of the player's and the page's pictures, after checking the page drew a face."""
     assert theirs.shape == (SIZE[1], SIZE[0], 3), theirs.shape
     b = silhouette(theirs, BG)
-    assert b.mean() > 0.05, f"{what}: the page drew (almost) nothing" + _console(log)
+    assert b.mean() > 0.05, f"{what}: the page drew (almost) nothing" + console_lines(log)
     assert not b.all(), f"{what}: the page's canvas is covered"
     score = iou(silhouette(ours, BG), b)
     assert score >= 0.97, f"{what}: page vs player silhouette IoU {score:.3f}"
@@ -146,7 +119,7 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
     with Renderer(bank.faces, bank.neutral, bank.face_part, bank.part_names, settings,
                   framing_vertices(bank)) as r, running_server() as srv:
         t0 = time.perf_counter()
-        context, page, log = _open_viewer(srv.url, f"bg=00ff00&overlay=0&aa=0&w={SIZE[0]}&h={SIZE[1]}")
+        context, page, log = open_viewer(srv.url, f"bg=00ff00&overlay=0&aa=0&w={SIZE[0]}&h={SIZE[1]}", SIZE)
         t_ready = time.perf_counter() - t0
         try:
             assert page.evaluate("window.fapstream.frame") == -1  # nothing streamed yet
@@ -172,7 +145,7 @@ def test_viewer_follows_the_stream_and_matches_the_players_render():
             pusher.join()
             if pusher.error is not None:
                 raise pusher.error
-            assert paused is not None, f"the page never drew frame {PAUSE_AT}: drew {seen}" + _console(log)
+            assert paused is not None, f"the page never drew frame {PAUSE_AT}: drew {seen}" + console_lines(log)
             assert len(seen) >= 10, f"drawn frames, in order: {seen}"
             assert seen == sorted(set(seen)), f"drawn frames, in order: {seen}"
             last = pusher.latest
@@ -204,10 +177,10 @@ def test_token_is_passed_on_to_the_glb_and_the_socket():
     from fapstream.live.server import ServeConfig
 
     with running_server(config=ServeConfig(port=0, token="s3cret")) as srv:
-        context, page, log = _open_viewer(srv.url, "token=s3cret&overlay=0")
+        context, page, log = open_viewer(srv.url, "token=s3cret&overlay=0", SIZE)
         try:
             assert page.evaluate("window.fapstream.ready") is True
-            assert not [line for line in log if "HTTP 401" in line], _console(log)
+            assert not [line for line in log if "HTTP 401" in line], console_lines(log)
         finally:
             context.close()
 
@@ -227,7 +200,7 @@ def test_the_viewer_plays_a_senders_sound_with_its_frames(tmp_path):
         w.setnchannels(1), w.setsampwidth(2), w.setframerate(16000)
         w.writeframes((np.sin(2 * np.pi * 220 * t) * 8000).astype("<i2").tobytes())
     with running_server() as srv:
-        context, page, log = _open_viewer(srv.url, "overlay=1&aa=0&w=320&h=240")
+        context, page, log = open_viewer(srv.url, "overlay=1&aa=0&w=320&h=240", SIZE)
         try:
             url = srv.url.replace("http://", "ws://") + "ingest"
             sender = threading.Thread(target=send_stream, args=(url, str(SAMPLE), str(wav)), daemon=True)
@@ -237,7 +210,7 @@ def test_the_viewer_plays_a_senders_sound_with_its_frames(tmp_path):
             page.wait_for_function("document.getElementById('sound').textContent === 'playing'", timeout=5_000)
             sender.join(30)
         except Exception as exc:
-            raise AssertionError(f"the viewer did not play the sound ({exc.__class__.__name__})" + _console(log)) \
+            raise AssertionError(f"the viewer did not play the sound ({exc.__class__.__name__})" + console_lines(log)) \
                 from None
         finally:
             context.close()

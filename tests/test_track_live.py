@@ -5,8 +5,6 @@ line, exit 2."""
 
 from __future__ import annotations
 
-import asyncio
-import json
 import os
 import socket
 import threading
@@ -22,7 +20,7 @@ pytest.importorskip("av")
 aiohttp = pytest.importorskip("aiohttp")
 
 from conftest import run_fapplay  # noqa: E402
-from live_server import ClientThread, running_server  # noqa: E402
+from live_server import Viewer, running_server, ws_url  # noqa: E402
 
 from fapstream.live.pacing import Pacer  # noqa: E402
 from fapstream.live.server import ServeConfig  # noqa: E402
@@ -79,32 +77,6 @@ def arrivals(monkeypatch) -> list[tuple[float, int]]:
     return _spy_on_arrivals(monkeypatch)
 
 
-class Viewer(ClientThread):
-    """A /ws client keeping every frame message until ``done`` is set."""
-
-    def __init__(self, url: str):
-        super().__init__()
-        self.url = url
-        self.frames: list[dict] = []
-        self.done = threading.Event()
-
-    async def _run(self):
-        async with aiohttp.ClientSession() as session, session.ws_connect(self.url) as ws:
-            hello = await ws.receive_json(timeout=10)
-            assert hello["type"] == "hello", hello
-            self.connected.set()
-            while not self.done.is_set():
-                try:
-                    msg = await ws.receive(timeout=0.1)
-                except asyncio.TimeoutError:
-                    continue
-                if msg.type != aiohttp.WSMsgType.TEXT:
-                    break
-                m = json.loads(msg.data)
-                if m["type"] == "frame":
-                    self.frames.append(m)
-
-
 def _wait(condition, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while not condition():
@@ -117,17 +89,14 @@ def _wait(condition, timeout: float) -> bool:
 def test_tracked_frames_reach_the_server_in_real_time_and_its_viewers_one_for_one(clip, tmp_path, arrivals):
     fap = tmp_path / "tracked.fap"
     with running_server(config=ServeConfig(port=0, token=TOKEN)) as srv:
-        base = srv.url.replace("http://", "ws://")
-        viewer = Viewer(f"{base}ws?token={TOKEN}")
+        viewer = Viewer(ws_url(srv.url, query=f"?token={TOKEN}"))
         viewer.start()
         assert viewer.connected.wait(15) and viewer.error is None, viewer.error
-        r = run_fapplay("track", clip, "--to", f"{base}ingest", "--token", TOKEN, "--fap", fap, "-q")
+        r = run_fapplay("track", clip, "--to", ws_url(srv.url, "ingest"), "--token", TOKEN, "--fap", fap, "-q")
         assert r.code == 0, r.err
         numbers = [f.number for f in read_fap(fap).frames]
         _wait(lambda: len(viewer.frames) >= len(numbers), 10)
-        viewer.done.set()
-        viewer.join(10)
-    assert viewer.error is None, viewer.error
+        viewer.stop()
     assert len(numbers) == 25, numbers  # a picture of the face each, none dropped
     assert [n for _, n in arrivals] == numbers, arrivals
     assert [m["source_frame"] for m in viewer.frames] == numbers
@@ -156,24 +125,16 @@ DRAWN_JS = """() => {
 
 
 def test_the_browser_viewer_shows_the_face_move_while_track_sends(slow_clip, tmp_path):
-    from browser import canvas_pixels, get_browser, silhouette, skip_unless_live_viewer
+    from browser import canvas_pixels, console_lines, open_viewer, silhouette, skip_unless_live_viewer
 
     skip_unless_live_viewer()
-    log: list[str] = []
     with running_server() as srv:
-        context = get_browser().new_context(viewport={"width": SIZE[0], "height": SIZE[1]}, device_scale_factor=1)
+        context, page, log = open_viewer(srv.url, f"bg=00ff00&overlay=0&aa=0&w={SIZE[0]}&h={SIZE[1]}", SIZE)
         try:
-            page = context.new_page()
-            page.on("console", lambda m: log.append(f"console.{m.type}: {m.text}"))
-            page.on("pageerror", lambda e: log.append(f"pageerror: {e}"))
-            page.goto(f"{srv.url}?bg=00ff00&overlay=0&aa=0&w={SIZE[0]}&h={SIZE[1]}", timeout=45_000)
-            page.wait_for_function("window.fapstream && (window.fapstream.ready || window.fapstream.error)",
-                                   timeout=45_000)
-            assert page.evaluate("window.fapstream.error") is None, log
             rest, rest_again = canvas_pixels(page), canvas_pixels(page)
             assert page.evaluate("window.fapstream.frame") == -1
 
-            url = srv.url.replace("http://", "ws://") + "ingest"
+            url = ws_url(srv.url, "ingest")
             fap = tmp_path / "tracked.fap"
             result = {}
 
@@ -198,7 +159,7 @@ def test_the_browser_viewer_shows_the_face_move_while_track_sends(slow_clip, tmp
     assert _changed(rest, rest_again) == 0.0  # nothing moves the picture but frames
     face = silhouette(final, (0.0, 1.0, 0.0))
     assert 0.05 < face.mean() < 0.95, f"the page's face covers {face.mean():.1%} of the picture"
-    assert len(drawn) >= 2, f"the page drew (frame, sender's frame) {drawn} while track sent" + "\n".join(log)
+    assert len(drawn) >= 2, f"the page drew (frame, sender's frame) {drawn} while track sent" + console_lines(log)
     assert [d[0] for d in drawn] == sorted({d[0] for d in drawn}), drawn
     assert [d[1] for d in drawn] == sorted({d[1] for d in drawn}), drawn
     change = _changed(rest, final)
@@ -227,7 +188,7 @@ def test_no_server_is_one_line_and_exit_2(clip, tmp_path):
 
 def test_a_wrong_token_is_one_line_and_exit_2(clip, tmp_path):
     with running_server(config=ServeConfig(port=0, token=TOKEN)) as srv:
-        url = srv.url.replace("http://", "ws://") + "ingest"
+        url = ws_url(srv.url, "ingest")
         r = run_fapplay("track", clip, "--to", url, "--token", "wrong")
     assert r.code == 2, (r.code, r.err)
     lines = r.err.strip().splitlines()
@@ -244,7 +205,7 @@ def lost_server(slow_clip, tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         arrivals = _spy_on_arrivals(mp)
         with running_server() as srv:
-            url = srv.url.replace("http://", "ws://") + "ingest"
+            url = ws_url(srv.url, "ingest")
 
             def track():
                 result["r"] = run_fapplay("track", slow_clip, "--to", url, "--fap", fap)
