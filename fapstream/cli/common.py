@@ -126,7 +126,8 @@ def speech_outputs(p: argparse.ArgumentParser) -> None:
 def play_speech(args, phones, wav: str, tmp: str) -> str:
     """Write the stream (--fap, a .fap -o) and play it with ``wav`` as its sound (a player -o); the stream's path
     (in ``tmp`` when no flag keeps it), for say's --to."""
-    from ..pipeline.speech import check_intensity, is_fap_path, play_phones
+    from ..pipeline.outputs import is_fap_path
+    from ..pipeline.speech import check_intensity, play_phones
 
     if not args.output and not args.fap and not getattr(args, "to", None) and not getattr(args, "wav", None):
         raise ConfigError("nothing to write: give -o OUT, --fap OUT.fap" +

@@ -53,7 +53,8 @@ def run(args) -> int:
     import contextlib
 
     from ..errors import ConfigError
-    from ..pipeline.track import is_fap_path, track_video
+    from ..pipeline.outputs import is_fap_path
+    from ..pipeline.track import track_video
 
     if not (args.output or args.fap or args.json_report or args.overlay or args.to):
         raise ConfigError("nothing to write: give -o OUT (a .fap or a player output), --fap, --json-report, "

@@ -311,6 +311,11 @@ register(GLTF_SUFFIXES, GltfOutput())
 register(CAPTURE_SUFFIXES, ArkitOutput())
 
 
+def is_fap_path(path: str | os.PathLike | None) -> bool:
+    """True for a path that names a .fap stream (any case) rather than a player output."""
+    return path is not None and os.fspath(path).lower().endswith(".fap")
+
+
 def output_for(path: str | os.PathLike) -> Output:
     """The output handler of ``path`` by its extension; ConfigError listing the known ones."""
     path = os.fspath(path)

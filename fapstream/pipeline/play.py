@@ -26,10 +26,11 @@ from ..util.atomic import check_writable_folder, temporary_run_folder
 from ..util.jsonio import write_json
 from .frames import FAILED
 from .options import PlayOptions
+from .outputs import is_fap_path
 from .prepare import Prepared, prepare_checked, report_warnings
 from .provenance import play_manifest
 
-__all__ = ["PlayOptions", "PlayResult", "play", "run_prepared"]
+__all__ = ["PlayOptions", "PlayResult", "play", "run_prepared", "write_and_play"]
 
 
 @dataclass
@@ -103,6 +104,22 @@ def play(fap_path: str | os.PathLike, output: str | os.PathLike | None, options:
     prepared = prepare_checked(fap_path, opts, bank=bank, output=output, inputs=inputs)
     report_warnings(prepared)
     return run_prepared(prepared, output, progress, t0)
+
+
+def write_and_play(write: Callable[[str], None], output: str | None, fap: str | None, options: PlayOptions | None,
+                   folder: str, name: str, always: bool = False) -> tuple[str | None, PlayResult | None]:
+    """Where a stream a front end made goes (speech, tracking): ``write(path)`` writes it to ``fap`` and to a
+    ``.fap`` ``output``, and a player ``output`` is played from it, from ``folder``/``name`` when no .fap keeps it
+    (``always``: written there even when nothing asks for it). Returns (the stream's path, or None; the play)."""
+    stream = fap or (output if is_fap_path(output) else None)
+    player = output is not None and not is_fap_path(output)
+    if stream is None and (player or always):
+        stream = os.path.join(folder, name)
+    if stream is not None:
+        write(stream)
+    if fap and is_fap_path(output):
+        write(output)
+    return stream, (play(stream, output, options) if player else None)
 
 
 def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: float | None = None) -> PlayResult:

@@ -18,7 +18,8 @@ from ..speech.stream import write_phones_fap
 from ..speech.timing import Phone
 from ..util.atomic import temporary_run_folder
 from .options import FieldWhere, PlayOptions, Where
-from .play import PlayResult, play
+from .outputs import is_fap_path
+from .play import PlayResult, write_and_play
 
 __all__ = ["INTENSITY_RANGE", "SpeechPlay", "check_fps", "check_intensity", "check_speech_files", "play_phones"]
 
@@ -72,11 +73,6 @@ def check_speech_files(inputs: dict, output: str | os.PathLike | None, fap: str 
     check_distinct(inputs, outs)
 
 
-def is_fap_path(path: str | os.PathLike | None) -> bool:
-    """True for a path that names a .fap stream (any case) rather than a player output."""
-    return path is not None and os.fspath(path).lower().endswith(".fap")
-
-
 def play_phones(phones: Iterable[Phone], audio: str | os.PathLike | None, output: str | os.PathLike | None = None,
                 *, fap: str | os.PathLike | None = None, fps: float = 25.0, intensity: float = 1.0,
                 options: PlayOptions | None = None, workdir: str | os.PathLike | None = None) -> SpeechPlay:
@@ -89,18 +85,12 @@ def play_phones(phones: Iterable[Phone], audio: str | os.PathLike | None, output
     output = None if output is None else os.fspath(output)
     fap = None if fap is None else os.fspath(fap)
     check_speech_files({"audio": audio}, output, fap)
+    in_temp = workdir is None and not (fap or is_fap_path(output))  # nothing keeps the stream
     with contextlib.ExitStack() as stack:
-        stream = fap or (output if is_fap_path(output) else None)
-        kept = stream
-        if stream is None:
-            folder = os.fspath(workdir) if workdir is not None else stack.enter_context(temporary_run_folder("speech"))
-            stream = os.path.join(folder, "speech.fap")
-            kept = stream if workdir is not None else None
-        write_phones_fap(stream, phones, fps=fps, intensity=intensity)
-        if fap and is_fap_path(output):
-            write_phones_fap(output, phones, fps=fps, intensity=intensity)
-        result = None
-        if output and not is_fap_path(output):
-            opts = options or PlayOptions()
-            result = play(stream, output, replace(opts, audio=None if audio is None else os.fspath(audio)))
+        # (with a .fap to write and no workdir the stream needs no folder)
+        folder = stack.enter_context(temporary_run_folder("speech")) if in_temp else os.fspath(workdir or "")
+        player_options = replace(options or PlayOptions(), audio=None if audio is None else os.fspath(audio))
+        stream, result = write_and_play(lambda path: write_phones_fap(path, phones, fps=fps, intensity=intensity),
+                                        output, fap, player_options, folder, "speech.fap", always=True)
+        kept = None if in_temp else stream
     return SpeechPlay(fap=kept, play=result, phones=len(phones))

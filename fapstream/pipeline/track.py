@@ -26,10 +26,11 @@ from ..util.jsonio import write_json
 from ..util.paths import check_distinct
 from ..util.signals import stop_on_interrupt
 from .options import PlayOptions
-from .play import PlayResult, play
+from .outputs import is_fap_path
+from .play import PlayResult, write_and_play
 from .prepare import prepare
 
-__all__ = ["TrackDone", "draw_overlay", "is_fap_path", "track_video"]
+__all__ = ["TrackDone", "draw_overlay", "track_video"]
 
 
 @dataclass(frozen=True)
@@ -40,11 +41,6 @@ class TrackDone:
     fap: str | None
     report: dict
     play: PlayResult | None
-
-
-def is_fap_path(path: str | os.PathLike | None) -> bool:
-    """True for a ``.fap`` path."""
-    return path is not None and os.fspath(path).lower().endswith(".fap")
 
 
 def draw_overlay(rgb: np.ndarray, landmarks: np.ndarray | None, label: str) -> np.ndarray:
@@ -158,16 +154,10 @@ def track_video(video: str | os.PathLike, output: str | os.PathLike | None = Non
             on_end()
         summary = make_report(video, info, tracker, rows)
 
-        stream = fap or (output if is_fap_path(output) else None)
-        kept = stream
-        if stream is None and player:
-            stream = os.path.join(folder, "tracked.fap")
-        name = os.path.basename(video) or "camera"
-        if stream is not None:
-            write_fap(stream, frames, info.fps, name=f"tracked from {name}")
-        if fap and is_fap_path(output):
-            write_fap(output, frames, info.fps, name=f"tracked from {name}")
-        result = play(stream, output, options or PlayOptions()) if player else None
+        kept = fap or (output if is_fap_path(output) else None)
+        name = f"tracked from {os.path.basename(video) or 'camera'}"
+        _, result = write_and_play(lambda path: write_fap(path, frames, info.fps, name=name), output, fap,
+                                   options or PlayOptions(), folder, "tracked.fap")
         if report:
             write_json(report, summary)
         if writer is not None:
