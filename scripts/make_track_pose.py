@@ -33,6 +33,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "scripts"))
+from track_eval import smooth_curve  # noqa: E402 - the evaluation's curves, other seeds and ranges here
+
 SAMPLES = ("smile", "speech", "surprise", "expressions", "blink_turn")
 FACES = ("default", "ict")
 SIZE = (640, 480)
@@ -40,14 +43,6 @@ FPS = 25.0
 SEED = 100  # the head-motion stream's (the evaluation uses others)
 RIDGES = (1e-4, 1e-3, 1e-2, 1e-1)
 DEG = np.radians(1.0) / 1e-5  # FAP angle units per degree
-
-
-def smooth_curve(rng: np.random.Generator, n: int, bound: float, fmin: float, fmax: float) -> np.ndarray:
-    """(n,) a sum of three sines of random frequency (fmin..fmax Hz), phase and weight, at most ``bound``."""
-    t = np.arange(n) / FPS
-    f, phase, w = rng.uniform(fmin, fmax, 3), rng.uniform(0, 2 * np.pi, 3), rng.uniform(0.5, 1.0, 3)
-    c = (w[:, None] * np.sin(2 * np.pi * f[:, None] * t + phase[:, None])).sum(axis=0)
-    return c * bound / np.abs(c).max()
 
 
 def head_stream(path: Path) -> Path:
