@@ -88,7 +88,7 @@ class VideoSource:
         while os.path.isfile(self.path % (start + count)):
             count += 1
         self._start = start
-        first = self._read_image(self.path % start)
+        self._first = first = self._read_image(self.path % start)  # read once: its size, then the first picture
         h, w = first.shape[:2]
         self.info = VideoInfo(self.path, "images", w, h, float(fps or 25.0), count, _scaled(w, h, self.max_side))
 
@@ -144,7 +144,7 @@ class VideoSource:
         from PIL import Image
 
         for i in range(self.info.frames or 0):
-            img = self._read_image(self.path % (self._start + i))
+            img = self._first if i == 0 else self._read_image(self.path % (self._start + i))
             if self.info.scaled:
                 img = np.asarray(Image.fromarray(img).resize(self.info.scaled, Image.BILINEAR))
             yield i / self.info.fps, img
