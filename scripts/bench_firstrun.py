@@ -1,12 +1,13 @@
 #!/usr/bin/env python
-"""First play on a fresh install against a warm one: what compiling the kernels costs a user's very first play.
+"""First play on a fresh install against a warm one: what a user's very first play costs (issue 26).
 
 Side by side in one run, the same clip played by ``python -m fapstream CLIP -o out.mp4 --size S --bank B -q``,
-each time in a fresh process, with the bank cache (FAPSTREAM_CACHE) warmed beforehand so that only numba's
-kernel cache is cold:
+each time in a fresh process. Each run starts with every cache empty, as after ``pip install``: the bank cache
+(a fresh FAPSTREAM_CACHE: the built-in head, its bank, their ambient occlusion, unpacked from the package's
+prebuilt entries where it has them) and numba's kernel cache (a fresh NUMBA_CACHE_DIR):
 
-- ``first``: an empty kernel cache (a fresh NUMBA_CACHE_DIR): the player runs the numpy mirrors of the
-  kernels and starts the one background compile;
+- ``first``: both caches empty: the player runs the numpy mirrors of the kernels and starts the one
+  background compile;
 - ``second``: straight after, on the same cache, while that compile (usually) still runs: a user's
   immediate second play;
 - ``warm``: on the same cache once the compile has finished: the compiled kernels, loaded from the cache;
@@ -50,11 +51,13 @@ def make_clip(path: str, frames: int = 100) -> str:
     return path
 
 
-def _env(numba_cache: str | None = None) -> dict:
+def _env(numba_cache: str | None = None, cache: str | None = None) -> dict:
     env = dict(os.environ)
     env.pop("FAPSTREAM_KERNELS", None)  # the default, auto: what a user gets
     if numba_cache is not None:
         env["NUMBA_CACHE_DIR"] = numba_cache
+    if cache is not None:
+        env["FAPSTREAM_CACHE"] = cache
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
     return env
 
@@ -65,11 +68,11 @@ def _python(code: str, env: dict) -> None:
         raise SystemExit(f"failed: {code}\n{r.stderr[-3000:]}")
 
 
-def play_seconds(fap: str, out: str, size: str, bank: str, numba_cache: str) -> float:
+def play_seconds(fap: str, out: str, size: str, bank: str, numba_cache: str, cache: str | None = None) -> float:
     """Wall-clock seconds of one ``fapplay`` in a fresh process, start-up included (what a user waits)."""
     cmd = [sys.executable, "-m", "fapstream", fap, "-o", out, "--size", size, "--bank", bank, "-q"]
     t = time.perf_counter()
-    r = subprocess.run(cmd, env=_env(numba_cache), cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(cmd, env=_env(numba_cache, cache), cwd=ROOT, capture_output=True, text=True)
     dt = time.perf_counter() - t
     if r.returncode != 0:
         raise SystemExit(f"fapplay failed:\n{r.stderr[-3000:]}")
@@ -116,37 +119,40 @@ class _Cache:
 
 
 def measure(fap_path: str, size: str = "640x480", bank: str = "default", runs: int = 3) -> dict:
-    """Play fap_path first on an empty kernel cache, then again while its background compile runs, then warm;
-    and warm beside a running compile. ``runs`` repetitions (each with its own empty cache); medians reported.
+    """Play fap_path first on empty caches (bank and kernels), then again while its background compile runs,
+    then warm; and warm beside a running compile. ``runs`` repetitions (each with its own empty caches);
+    medians reported.
 
     Returns seconds per run and the medians and ratios (``ratio`` = first / warm, the goal is <= 1.5).
     """
     fap_path = os.fspath(fap_path)
     with tempfile.TemporaryDirectory(prefix="fapstream-firstrun-") as tmp:
         out = os.path.join(tmp, "out.mp4")
-        # the bank cache warm (only the kernels are to be cold), and a reference cache with the kernels compiled
-        _python(f"from fapstream.bank.sources import load_bank; load_bank({bank!r})", _env())
+        # a reference with every cache warm: the bank cache, and the kernels compiled
+        warm_bank = os.path.join(tmp, "bank-warm")
+        _python(f"from fapstream.bank.sources import load_bank; load_bank({bank!r})", _env(cache=warm_bank))
         warm_ref = _Cache(os.path.join(tmp, "warm"))
         env = _env(warm_ref.folder)
         env["FAPSTREAM_KERNELS"] = "compiled"
         _python("from fapstream.solvers import jit; jit.compile_into_cache()", env)
-        play_seconds(fap_path, out, size, bank, warm_ref.folder)  # disk caches, ffmpeg, GL: all warm
+        play_seconds(fap_path, out, size, bank, warm_ref.folder, warm_bank)  # disk caches, ffmpeg, GL: all warm
         rows = []
         for i in range(runs):
             cold = _Cache(os.path.join(tmp, f"cold-{i}"))
-            row = {"first": play_seconds(fap_path, out, size, bank, cold.folder)}
+            fresh = os.path.join(tmp, f"bank-{i}")  # this run's bank cache: empty for its first play
+            row = {"first": play_seconds(fap_path, out, size, bank, cold.folder, fresh)}
             t_first_end = time.perf_counter()
             row["compiling_after_first"] = cold.compiling()
             row["second_cache_warm"] = cold.warm()
-            row["second"] = play_seconds(fap_path, out, size, bank, cold.folder)
+            row["second"] = play_seconds(fap_path, out, size, bank, cold.folder, fresh)
             row["compiling_after_second"] = cold.compiling()
             cold.wait()
             row["compile_done_s_after_first"] = time.perf_counter() - t_first_end
             row["warm_cache_warm"] = cold.warm()
-            row["warm"] = play_seconds(fap_path, out, size, bank, cold.folder)
+            row["warm"] = play_seconds(fap_path, out, size, bank, cold.folder, fresh)
             busy = _Cache(os.path.join(tmp, f"busy-{i}"))
             row["busy_compile_started"] = busy.start_compile() is not None
-            row["warm_busy"] = play_seconds(fap_path, out, size, bank, warm_ref.folder)
+            row["warm_busy"] = play_seconds(fap_path, out, size, bank, warm_ref.folder, warm_bank)
             row["compiling_after_warm_busy"] = busy.compiling()
             busy.wait()
             rows.append(row)
@@ -217,7 +223,7 @@ def main() -> None:
             results.append(res)
             m = res["median"]
             print(f"bank {spec}, {args.size}, {args.runs} run(s), medians (seconds, start-up included):")
-            print(f"  first (empty kernel cache)          {m['first']:6.2f}")
+            print(f"  first (every cache empty)           {m['first']:6.2f}")
             print(f"  second (background compile running) {m['second']:6.2f}   ratio to warm {res['ratio_second']:.2f}")
             print(f"  warm (compile finished)             {m['warm']:6.2f}")
             print(f"  warm beside a background compile    {m['warm_busy']:6.2f}")

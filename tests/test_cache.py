@@ -24,10 +24,11 @@ TINY = Path(__file__).resolve().parent / "data" / "tinyrig"
 
 @pytest.fixture
 def folder(tmp_path, monkeypatch) -> Path:
-    """An empty cache folder that FAPSTREAM_CACHE points at."""
+    """An empty cache folder that FAPSTREAM_CACHE points at, with no prebuilt entries (tests/test_prebuilt.py)."""
     d = tmp_path / "cache"
     d.mkdir()
     monkeypatch.setenv("FAPSTREAM_CACHE", str(d))
+    monkeypatch.setattr(cache, "PREBUILT_DIR", tmp_path / "no-prebuilt")
     return d
 
 

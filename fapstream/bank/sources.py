@@ -206,11 +206,9 @@ def load_bank(spec: str | os.PathLike | BankSpec) -> Bank:
 @lru_cache(maxsize=4)
 def _built_bank(rig_spec: str, recipes: str) -> Bank:
     """The bank of a rig word and recipes, from the disk cache (keyed by their content) or built."""
-    rec = None if recipes == RIG else load_recipes(recipes)
+    rec = RIG if recipes == RIG else load_recipes(recipes)
     rig = load_rig(rig_spec)
-    recipe_key = RIG if rec is None else open(rec.source, "rb").read()
-    key = digest(FORMAT_VERSION, rig_fingerprint(rig), recipe_key, _code_version())
-    bank = cached(BANK_CACHE_KIND, key, lambda: build_bank(rig, RIG if rec is None else rec),
+    bank = cached(BANK_CACHE_KIND, bank_cache_key(rig, rec), lambda: build_bank(rig, rec),
                   lambda bank, tmp: bank.save(tmp), Bank.load)
     # the key leaves out where the rig was read from (the same files elsewhere make the same bank), so a cached
     # bank may name another copy: it says where this one was read from
@@ -221,6 +219,13 @@ def _built_bank(rig_spec: str, recipes: str) -> Bank:
 
 
 PROVENANCE_KEYS = ("source", "sources")  # rig metadata saying where it was read from
+
+
+def bank_cache_key(rig: Rig, recipes) -> str:
+    """The cache key of the bank :func:`~fapstream.bank.bank.build_bank` makes of ``rig`` with ``recipes`` (loaded
+    recipes, or ``RIG``): the rig's content, the recipe file's bytes, the bank format and code."""
+    recipe_key = RIG if recipes == RIG else open(recipes.source, "rb").read()
+    return digest(FORMAT_VERSION, rig_fingerprint(rig), recipe_key, _code_version())
 
 
 def rig_fingerprint(rig: Rig) -> str:

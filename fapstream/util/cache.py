@@ -3,6 +3,13 @@
 Every cache goes through :func:`cached`: the file ``cache_dir()/KIND-KEY.SUFFIX`` is loaded when it is
 there and readable, otherwise the value is built and written atomically. The cache is only ever a
 shortcut: a damaged, stale or unwritable cache costs a rebuild, never an error.
+
+**Prebuilt entries**: the package ships a few entries a fresh install would otherwise build on its first play
+(the built-in head, its bank, their ambient occlusion: ``scripts/make_prebuilt.py``), xz-compressed under
+:data:`PREBUILT_DIR` with the same ``KIND-KEY.SUFFIX`` names. A missing cache file whose key has a prebuilt
+entry is unpacked from it instead of built. Keys are made from the inputs' content, so an entry is found only
+for exactly the inputs it was built from: a changed generator, bank code or recipe has another key and builds
+as before (``tests/test_prebuilt.py`` fails until the entries are made again).
 """
 
 from __future__ import annotations
@@ -11,7 +18,9 @@ import contextlib
 import glob
 import hashlib
 import logging
+import lzma
 import os
+import shutil
 from pathlib import Path
 from typing import Callable, TypeVar
 
@@ -21,6 +30,10 @@ from .atomic import atomic_path
 log = logging.getLogger(__name__)
 
 T = TypeVar("T")
+
+PREBUILT_DIR = Path(__file__).resolve().parent.parent / "data" / "prebuilt"
+PREBUILT_SUFFIX = ".xz"
+_NOTHING = object()
 
 
 def cache_dir() -> Path:
@@ -72,6 +85,11 @@ def cached(kind: str, key: str, build: Callable[[], T], save: Callable[[T, str],
             return load(path)
         except Exception as e:  # truncated, foreign or stale: the cache is a shortcut, so rebuild
             log.info("rebuilding %s cache %s (%s)", kind, path, e)
+    value = _unpacked(kind, key, suffix, path, load)
+    if value is not _NOTHING:
+        if prune:
+            _prune(path, kind, suffix)
+        return value
     value = build()
     try:
         with atomic_path(path) as tmp:
@@ -85,6 +103,28 @@ def cached(kind: str, key: str, build: Callable[[], T], save: Callable[[T, str],
     if prune:
         _prune(path, kind, suffix)
     return value
+
+
+def prebuilt_file(kind: str, key: str, suffix: str = ".npz") -> Path:
+    """Where the package's prebuilt entry of ``kind``/``key`` is (whether or not it exists)."""
+    return PREBUILT_DIR / f"{kind}-{key}{suffix}{PREBUILT_SUFFIX}"
+
+
+def _unpacked(kind: str, key: str, suffix: str, path: Path, load: Callable[[Path], T]):
+    """The prebuilt entry of ``kind``/``key`` unpacked to the cache file ``path`` and loaded; ``_NOTHING`` when
+    there is none, or it cannot be unpacked or loaded (then the caller builds, as without it)."""
+    src = prebuilt_file(kind, key, suffix)
+    if not src.is_file():
+        return _NOTHING
+    try:
+        with atomic_path(path) as tmp, lzma.open(src) as fin, open(tmp, "wb") as fout:
+            shutil.copyfileobj(fin, fout, 1 << 20)
+        return load(path)
+    except Exception as e:  # the prebuilt entry is a shortcut too
+        log.info("not using the prebuilt %s entry %s (%s: %s)", kind, src.name, type(e).__name__, e)
+        with contextlib.suppress(OSError):
+            path.unlink()
+        return _NOTHING
 
 
 def _prune(keep: Path, kind: str, suffix: str) -> None:
