@@ -2,7 +2,7 @@
 
 ``fapplay FILE.fap -o clip.mp4`` plays a stream (:mod:`.play`); the other jobs are subcommands, one module each
 (:mod:`.info`, :mod:`.bank`, :mod:`.encode`, :mod:`.evaluate` for ``eval``, :mod:`.batch`, :mod:`.check`,
-:mod:`.serve`, :mod:`.say`, :mod:`.lipsync`, :mod:`.track`), each with ``add_parser(subparsers)`` and
+:mod:`.serve`, :mod:`.send`, :mod:`.say`, :mod:`.lipsync`, :mod:`.track`), each with ``add_parser(subparsers)`` and
 ``run(args) -> exit code``; :mod:`.common` holds what they share. :func:`main` parses, dispatches and turns
 errors into exit codes: called from Python it returns the code and never exits.
 
@@ -18,7 +18,7 @@ from typing import Sequence
 
 from ..errors import FapstreamError
 from ..util.text import one_line
-from . import bank, batch, check, encode, evaluate, info, lipsync, say, serve, track
+from . import bank, batch, check, encode, evaluate, info, lipsync, say, send, serve, track
 from .common import EPILOG_MAIN, Parser, play_options, setup_logging
 from .play import play_parser
 from .play import run as play_run
@@ -31,7 +31,7 @@ ERROR_CHARS = 1000  # a user error's line: long enough for any message, short en
 
 # the subcommands, in the order of their help: each module has add_parser(subparsers) and run(args)
 SUBCOMMANDS = {"eval": evaluate, "info": info, "bank": bank, "encode": encode, "batch": batch, "check": check,
-               "serve": serve, "say": say, "lipsync": lipsync, "track": track}
+               "serve": serve, "send": send, "say": say, "lipsync": lipsync, "track": track}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,9 +19,12 @@ other commands (fapplay COMMAND --help for each):
   fapplay batch JOBS.yaml                 render many jobs from a YAML file
   fapplay check FILE.fap --golden DIR     compare rendered frames with reference PNGs
   fapplay eval                            compare the solvers on the built-in and ICT banks
-  fapplay serve [FILE.fap|-|tcp:PORT]     play frames live to browser viewers
+  fapplay serve [FILE.fap|-|tcp:PORT|stomp://HOST:PORT/topic/T]
+                                          play frames live to browser viewers
+  fapplay send FILE.fap --to URL          send a stream live (ws:// to fapplay serve, stomp:// to Greta)
   fapplay say "text" -o clip.mp4          speak text (espeak-ng) and play the face saying it
   fapplay lipsync speech.wav -o clip.mp4  lip-sync a recording (PocketSphinx)
+  fapplay track VIDEO -o out.fap          track a face in video into a FAP stream (MediaPipe)
 
 examples:
   fapplay samples/smile.fap -o smile.mp4

@@ -22,8 +22,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--voice", default="en-us", help="espeak-ng voice [en-us]")
     p.add_argument("--rate", type=int, default=175, metavar="WPM", help="words per minute [175]")
     p.add_argument("--wav", metavar="OUT.wav", help="also write the synthesised audio")
-    p.add_argument("--to", metavar="ws://HOST:PORT/ingest",
-                   help="send the frames to a running fapplay serve in real time, and the audio for its viewers")
+    p.add_argument("--to", metavar="URL",
+                   help="send the frames in real time: to a running fapplay serve (ws://HOST:PORT/ingest, the audio "
+                        "too, for its viewers) or a Greta topic (stomp://HOST:PORT/topic/greta.FAP, frames only)")
     p.add_argument("--token", help="the server's token, with --to")
     speech_outputs(p)
     return p
@@ -44,10 +45,10 @@ def run(args) -> int:
         write_wav(wav, speech.samples, speech.rate)
         fap = play_speech(args, speech.phones, wav, tmp)
         if args.to:
-            from ..live.send import send_stream
+            from ..live.send import send_stream, sends_audio
 
             n = send_stream(args.to, fap, wav, token=args.token)
-            print_summary(args, f"sent {n} frames and the audio to {args.to}")
+            print_summary(args, f"sent {n} frames{' and the audio' if sends_audio(args.to) else ''} to {args.to}")
     return 0
 
 

@@ -39,8 +39,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, help="frame rate of an image sequence [25] (a video is timed by its own "
                                              "pictures' times)")
     p.add_argument("--max-side", type=int, metavar="PX", help="scale larger pictures down to this [1280]")
-    p.add_argument("--to", metavar="ws://HOST:PORT/ingest",
-                   help="send each frame to a running fapplay serve as it is tracked, in real time")
+    p.add_argument("--to", metavar="URL",
+                   help="send each frame as it is tracked, in real time: to a running fapplay serve "
+                        "(ws://HOST:PORT/ingest) or a Greta topic (stomp://HOST:PORT/topic/greta.FAP)")
     p.add_argument("--token", help="the server's token, with --to")
     p.add_argument("--config", metavar="FILE.yaml", help="play options from YAML (flags override the file)")
     add_flags(p, "track")
@@ -65,10 +66,10 @@ def run(args) -> int:
     with contextlib.ExitStack() as stack:
         on_frame = on_end = None
         if args.to:
-            from ..live.send import FrameSender
+            from ..live.send import sender_for
 
-            sender = stack.enter_context(FrameSender(args.to, os.path.basename(args.video) or "camera",
-                                                     token=args.token))
+            sender = stack.enter_context(sender_for(args.to, os.path.basename(args.video) or "camera",
+                                                    token=args.token))
             on_frame, on_end = sender.send, sender.close  # sent in full before any file is written
         done = track_video(args.video, args.output, fap=args.fap, report=args.json_report, overlay=args.overlay,
                            options=options, neutral_frame=args.neutral_frame, cutoff=args.filter_cutoff,

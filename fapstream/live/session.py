@@ -28,7 +28,7 @@ from ..util.text import one_line
 from .record import Recorder
 from .server import LiveServer, ServeConfig, require_aiohttp, web
 from .solving import ArkitFeed, LiveSolver
-from .sources import Source, play_file, read_stdin, serve_tcp
+from .sources import Source, play_file, read_stdin, receive_stomp, serve_tcp
 
 log = logging.getLogger("fapstream.live")
 
@@ -50,13 +50,14 @@ def record_files(record: str) -> dict[str, str]:
 
 def serve(source: str | None, options: PlayOptions | None = None, config: ServeConfig | None = None,
           loop: bool = False, record: str | None = None, on_ready: Callable[[str], None] | None = None,
-          stop: asyncio.Event | None = None, stdin=None) -> dict:
+          stop: asyncio.Event | None = None, stdin=None, clock: str = "received") -> dict:
     """Serve until SIGINT/SIGTERM (or ``stop`` is set); returns the final :meth:`LiveServer.stats` plus the
-    recording's path. Everything that can be checked is checked before the port opens."""
+    recording's path (``clock``: how a stomp source is timed, :data:`.sources.CLOCKS`). Everything that can be
+    checked is checked before the port opens."""
     require_aiohttp()
     opts = (options or PlayOptions()).check()
     config = (config or ServeConfig()).check()
-    src = Source.parse(source)
+    src = Source.parse(source, clock)
     if record is not None:
         inputs = {"source": src.detail if src is not None and src.kind == "file" else None,
                   "bank": opts.bank if isinstance(opts.bank, str) and os.path.isfile(opts.bank) else None}
@@ -106,6 +107,8 @@ async def _run(server: LiveServer, src: Source | None, loop_file: bool, strict: 
                 tasks.append(aloop.create_task(play_file(server, src.detail, loop_file, strict)))
             elif src.kind == "stdin":
                 tasks.append(aloop.create_task(read_stdin(server, stdin)))
+            elif src.kind == "stomp":
+                tasks.append(aloop.create_task(receive_stomp(server, src)))
             else:
                 tcp = await _listen(serve_tcp(server, int(src.detail)), "127.0.0.1", int(src.detail), "the tcp source")
         url = f"http://{cfg.host if ':' not in cfg.host else f'[{cfg.host}]'}:{port}/"
