@@ -32,5 +32,6 @@ preset: veryfast             # x264 preset
 # export_meshes: (none)      # .npz or out_%04d.obj
 weights_only: false          # true | false
 keyframes: linear            # linear | step
+gltf_encoding: quantized     # quantized | float | meshopt
 video: true                  # true | false
 strict: false                # true | false

@@ -17,7 +17,7 @@ from fapstream.errors import ConfigError
 from fapstream.face.pose import apply_pose, eye_rotation, rotation_matrix
 from fapstream.gltf.rebuild import GltfFile
 from fapstream.gltf.skin import NECK_LEVELS, axis_angle, quaternion, quaternion_matrix, skeleton
-from fapstream.gltf.targets import SPLIT, WHOLE, target_layout
+from fapstream.gltf.targets import SPLIT, USED_WEIGHT, WHOLE, target_layout
 from fapstream.gltf.writer import Animation, write_gltf
 from fapstream.pipeline.options import PlayOptions
 from fapstream.pipeline.play import play
@@ -150,9 +150,9 @@ def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
     g = GltfFile(glb).gltf
     names = g.meshes[0].extras["targetNames"]
     layout = target_layout(head.with_layout(region_layout(head, "auto")), SPLIT)  # what the default solver plays
-    assert names == list(layout.names)
+    assert names == [n for n in layout.names if n in set(names)]  # the targets the clip moves, in the bank's order
     assert all("@" in n for n in names)
-    assert "joy_high@brow_left" in names
+    assert "joy_high@brow_left" in layout.names and "joy_high@lower_left" in names
     assert len(g.meshes[0].primitives[0].targets) == len(names)
     assert {m.name for m in g.materials} >= {"skin", "lips", "iris", "teeth"}
     assert "cornea" not in {m.name for m in g.materials}
@@ -179,22 +179,30 @@ def test_targets_names_materials_extras_and_keyframes(tmp_path, head):
 
 
 @pytest.mark.slow
-def test_weights_only_carries_the_same_targets_and_keyframes_in_a_fraction_of_the_size(tmp_path):
+def test_weights_only_carries_every_target_and_the_clip_only_those_it_moves(tmp_path):
     full, light = tmp_path / "full.glb", tmp_path / "light.glb"
     play(SAMPLES / "blink_turn.fap", full, PlayOptions())
     play(SAMPLES / "blink_turn.fap", light, PlayOptions(weights_only=True))
     a, b = GltfFile(full), GltfFile(light)
-    assert a.target_names() == b.target_names()
-    assert os.path.getsize(light) < os.path.getsize(full) / 50
+    assert os.path.getsize(light) < os.path.getsize(full) / 10
     ca = {(a.gltf.nodes[c.target.node].name, c.target.path): a.read(a.gltf.animations[0].samplers[c.sampler].output)
           for c in a.gltf.animations[0].channels}
     cb = {(b.gltf.nodes[c.target.node].name, c.target.path): b.read(b.gltf.animations[0].samplers[c.sampler].output)
           for c in b.gltf.animations[0].channels}
     assert ca.keys() == cb.keys()
-    assert all(np.array_equal(ca[k], cb[k]) for k in ca)
+    assert all(np.array_equal(ca[k], cb[k]) for k in ca if k[1] != "weights")
+    # the clip keeps the targets whose weight leaves zero, and their columns of the weights keyframes
+    every, kept = b.target_names(), a.target_names()
+    wb = cb[("face", "weights")].reshape(b.frames(), len(every))
+    moved = np.abs(wb).max(axis=0) > USED_WEIGHT
+    assert kept == [n for n, m in zip(every, moved, strict=True) if m]
+    assert 0 < len(kept) < len(every)
+    assert np.array_equal(ca[("face", "weights")].reshape(a.frames(), len(kept)), wb[:, moved])
+    assert len(a.gltf.meshes[0].weights) == len(kept)
+    assert all(len(p.targets) == len(kept) for p in a.gltf.meshes[0].primitives)
     r = _cli("bank", "export", "default", "-o", tmp_path / "face.glb", "-q")
     assert r.returncode == 0
-    assert GltfFile(tmp_path / "face.glb").target_names() == b.target_names()
+    assert GltfFile(tmp_path / "face.glb").target_names() == every
 
 
 # ------------------------------------------------------------------------------------ the skin

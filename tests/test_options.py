@@ -44,6 +44,7 @@ SAMPLES = {
     "export_meshes": ("/tmp/m.npz", "/tmp/m.npz"),
     "weights_only": (None, True),  # a switch: --weights-only
     "keyframes": ("step", "step"),
+    "gltf_encoding": ("float", "float"),
     "video": (None, False),  # a switch: --no-video
     "strict": (None, True),  # a switch: --strict
 }

@@ -3,7 +3,9 @@ then linear blend skinning with the joints posed by the animation at keyframe i.
 
 This is what any conforming engine computes, written independently of the bank and the player, so a test
 can compare it with the player's own mesh. Reads what :mod:`.writer` writes (one skinned mesh node, sparse
-or dense targets, one animation); any glTF with that shape works.
+or dense targets, one animation), float or quantised (``KHR_mesh_quantization``: integer components, normalized
+as the spec's equations say, strided views); any glTF with that shape works. Meshopt-compressed buffer views are
+not decoded (:meth:`GltfFile.frames` still answers: it reads the JSON only).
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import numpy as np
 
 from .skin import quaternion_matrix
 
-_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8}
+_DTYPES = {5126: np.float32, 5125: np.uint32, 5123: np.uint16, 5121: np.uint8, 5122: np.int16, 5120: np.int8}
+_NORMALIZED = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}  # int-to-float: max(c / top, -1)
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}
 
 
@@ -34,27 +37,39 @@ class GltfFile:
                 blob = f.read()
         self.blob = blob
 
-    def _view(self, index: int, dtype, count: int, width: int) -> np.ndarray:
+    def _view(self, index: int, dtype, count: int, width: int, offset: int = 0) -> np.ndarray:
+        """(count, width) elements of buffer view ``index`` from ``offset``, at the view's stride if it has one."""
         bv = self.gltf.bufferViews[index]
-        return np.frombuffer(self.blob, dtype=dtype, count=count * width,
-                             offset=bv.byteOffset or 0).reshape(count, width)
+        item = np.dtype(dtype).itemsize
+        stride = bv.byteStride or item * width
+        start = (bv.byteOffset or 0) + offset
+        if count == 0:
+            return np.zeros((0, width), dtype)
+        flat = np.frombuffer(self.blob, dtype=np.uint8, count=(count - 1) * stride + item * width, offset=start)
+        rows = np.lib.stride_tricks.as_strided(flat, shape=(count, item * width), strides=(stride, 1))
+        return np.ascontiguousarray(rows).view(dtype).reshape(count, width)
 
     def read(self, index: int) -> np.ndarray:
-        """Accessor ``index`` as a dense (count, width) array (sparse substitutions applied)."""
+        """Accessor ``index`` as a dense (count, width) array (sparse substitutions applied; float and normalized
+        components as float64, the rest in their integer type)."""
         acc = self.gltf.accessors[index]
         width = _WIDTH[acc.type]
         dtype = _DTYPES[acc.componentType]
+        real = dtype == np.float32 or bool(acc.normalized)
         if acc.bufferView is not None:
-            out = self._view(acc.bufferView, dtype, acc.count, width).astype(
-                np.float64 if dtype == np.float32 else dtype)
+            out = self._view(acc.bufferView, dtype, acc.count, width, acc.byteOffset or 0)
         else:
-            out = np.zeros((acc.count, width), np.float64)
+            out = np.zeros((acc.count, width), dtype)
         if acc.sparse is not None:
             sp = acc.sparse
-            rows = self._view(sp.indices.bufferView, _DTYPES[sp.indices.componentType], sp.count, 1)[:, 0]
+            rows = self._view(sp.indices.bufferView, _DTYPES[sp.indices.componentType], sp.count, 1,
+                              sp.indices.byteOffset or 0)[:, 0]
             out = out.copy()
-            out[rows.astype(np.int64)] = self._view(sp.values.bufferView, dtype, sp.count, width)
-        return out
+            out[rows.astype(np.int64)] = self._view(sp.values.bufferView, dtype, sp.count, width,
+                                                    sp.values.byteOffset or 0)
+        if acc.normalized and acc.componentType in _NORMALIZED:
+            return np.maximum(out.astype(np.float64) / _NORMALIZED[acc.componentType], -1.0)
+        return out.astype(np.float64) if real else out
 
     def mesh_node(self) -> int:
         """The index of the first node with a mesh."""
@@ -112,7 +127,7 @@ class GltfFile:
 
     def _posed(self, prim, weights: np.ndarray, mats: np.ndarray | None) -> np.ndarray:
         """(n, 3) positions of one primitive: neutral + weighted targets, then skinned by ``mats`` (J, 4, 4)."""
-        pos = self.read(prim.attributes.POSITION)
+        pos = self.read(prim.attributes.POSITION).astype(np.float64)  # integer positions too (quantised)
         for w, t in zip(weights, prim.targets or [], strict=False):
             if w != 0:
                 pos = pos + w * self.read(t["POSITION"])

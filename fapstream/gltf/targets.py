@@ -7,6 +7,11 @@ is exactly the player's blend. Whole-face solutions (``R = 1``) play on split ta
 of an entry gets the same weight, and the region weights sum to 1). Targets that are zero everywhere
 (an entry that never moves a region) are left out.
 
+A clip's asset carries only the targets its animation *uses* (:meth:`TargetLayout.used`): a target whose
+weight stays within :data:`USED_WEIGHT` of zero on every frame is left out, with its column of the animation's
+weights, so leaving it out moves no vertex by more than ``USED_WEIGHT`` times the target's largest delta (a
+millionth of it). A bank export and a weights-only clip keep every target: clips stream onto those by name.
+
 Bounds, checked before any delta is made: at most :data:`MAX_TARGETS` candidate targets (entries x regions,
 or entries), so a small bank file with many regions cannot ask for gigabytes of deltas; and at least one
 visible part with faces (:func:`drawn_parts`), since an asset without primitives shows nothing.
@@ -25,6 +30,7 @@ from ..util.text import shorten
 SPLIT, WHOLE = "split", "whole"
 LAYOUTS = (SPLIT, WHOLE)
 MAX_TARGETS = 4096  # morph targets of one asset (entries x regions): engines and viewers slow down long before
+USED_WEIGHT = 1e-6  # a clip uses a target whose |weight| exceeds this on some frame
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,13 @@ class TargetLayout:
             return w[:, 0, self.entry]
         rows = np.zeros(len(self), np.int64) if w.shape[1] == 1 else self.region
         return w[:, rows, self.entry]
+
+    def used(self, solved: np.ndarray) -> "TargetLayout":
+        """The targets whose weight in the (F, R, K) solved weights exceeds :data:`USED_WEIGHT` in magnitude on some
+        frame, in the same order (possibly none)."""
+        keep = np.abs(self.weights(solved)).max(axis=0) > USED_WEIGHT
+        return TargetLayout(tuple(n for n, k in zip(self.names, keep, strict=True) if k), self.entry[keep],
+                            self.region[keep], self.layout)
 
     def delta(self, n: int, field: np.ndarray, rho: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """(V, 3) float32 delta of target ``n`` from a per-entry field (K, V, 3) and the region weights ``rho``

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable, Protocol
 
 from ..errors import ConfigError
+from ..gltf import ENCODINGS as GLTF_ENCODINGS
 from ..mpeg4.fapfile import FPS_RANGE
 from ..mpeg4.motion import DEFAULT_MASKED, MASKED_POLICIES
 from ..render.ffmpeg import PRESETS as X264_PRESETS
@@ -359,6 +360,13 @@ class PlayOptions:
                             help="how a .glb/.gltf animation moves between frames: linear (smooth at any display "
                                  "rate) or step (each frame held, as the video shows it) [linear]",
                             doc=" | ".join(KEYFRAME_CHOICES))
+    gltf_encoding: str = option(GLTF_ENCODINGS[0], _choice(GLTF_ENCODINGS), group=OUTPUT, pixels=False, text=str,
+                                help="how a .glb/.gltf clip stores its mesh: quantized (KHR_mesh_quantization: "
+                                     "three.js, Blender, Babylon.js, glTFast; not Godot 4), float (plain glTF "
+                                     "2.0, no extension, about 3x larger), meshopt (quantized and compressed by "
+                                     "gltfpack, a .glb for three.js with MeshoptDecoder, Babylon.js, glTFast; "
+                                     "not Blender 3.4) [quantized]",
+                                doc=" | ".join(GLTF_ENCODINGS))
     video: bool = option(True, _bool, group=OUTPUT, pixels=False, flag="--no-video", action="false",
                          help="write no video (with --export-meshes)", doc="true | false")
     strict: bool = option(False, _bool, group=OUTPUT, pixels=False, action="true", check_flag="--strict",

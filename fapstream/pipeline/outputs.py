@@ -22,7 +22,7 @@ import numpy as np
 
 from ..bank.arkit import CAPTURE_SUFFIXES
 from ..errors import ConfigError
-from ..gltf import GLTF_SUFFIXES
+from ..gltf import GLTF_SUFFIXES, MESHOPT
 from ..render.writers import SUFFIXES, audio_needs_video, check_target, output_kind, unknown_kind
 from ..util.atomic import check_writable_folder
 from ..util.paths import Numbered
@@ -131,7 +131,8 @@ class PngOutput(RenderedOutput):
 
 class GltfOutput(Output):
     """An animated glTF 2.0 asset (``.glb``, or ``.gltf`` + ``.bin``): the bank as morph targets and joints, the
-    solved frames as one animation over them (:mod:`fapstream.gltf`); ``weights_only`` leaves the mesh out."""
+    solved frames as one animation over them (:mod:`fapstream.gltf`); ``weights_only`` leaves the mesh out. A
+    clip with its mesh carries only the targets it moves, stored as ``gltf_encoding`` says."""
 
     name = "gltf"
     phase = "write"
@@ -151,6 +152,10 @@ class GltfOutput(Output):
                               "cannot carry; use residual=auto (the bank-span step, in weights) or residual=bank")
         if o.audio is not None:
             raise audio_needs_video(path)
+        if o.gltf_encoding == MESHOPT:  # gltfpack is there and can make this output (an avatar: check_prepared)
+            from ..gltf.meshopt import check
+
+            check(path, o.weights_only, avatar=False)
 
     def files(self, path: str, n_frames: int) -> dict:
         """The asset, and a ``.gltf``'s buffer beside it."""
@@ -165,6 +170,10 @@ class GltfOutput(Output):
         target_layout(prepared.solver.bank, self._layout(prepared))
         if avatar_meta(prepared.solver.bank) is not None:
             check_avatar_source(prepared.solver.bank)
+            if prepared.options.gltf_encoding == MESHOPT:
+                from ..gltf.meshopt import check
+
+                check(path, prepared.options.weights_only, avatar=True)
 
     @staticmethod
     def _layout(prepared) -> str:
@@ -188,7 +197,7 @@ class GltfOutput(Output):
                   "solver_options": dict(o.solver_options), "seed": o.seed, "fps": prepared.fps,
                   "frames": [prepared.start, prepared.end], "masked": o.masked}
         write_gltf(path, prepared.solver.bank, anim, layout=self._layout(prepared), weights_only=o.weights_only,
-                   extras=extras)
+                   extras=extras, encoding=o.gltf_encoding, used_targets=True)
         return 0
 
 

@@ -13,6 +13,8 @@
 
 import * as THREE from "three";
 import { GLTFLoader } from "three/addons/loaders/GLTFLoader.js";
+// meshopt-compressed assets (EXT_meshopt_compression, fapstream's gltf_encoding=meshopt) need the decoder
+import { MeshoptDecoder } from "three/addons/libs/meshopt_decoder.module.js";
 
 const query = new URLSearchParams(window.location.search);
 
@@ -81,7 +83,7 @@ async function main() {
 
   let gltf;
   try {
-    gltf = await new GLTFLoader().loadAsync(url);
+    gltf = await new GLTFLoader().setMeshoptDecoder(MeshoptDecoder).loadAsync(url);
   } catch (err) {
     throw new Error(`GLTFLoader could not load ${url}: ${(err && err.message) || err}`);
   }
