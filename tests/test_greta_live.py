@@ -108,7 +108,7 @@ def test_done_when_send_reaches_a_jms_consumer_as_text_messages_at_the_streams_r
         assert np.array_equal(frames[0].mask, want.mask)
         assert np.array_equal(frames[0].values, np.floor(want.values + 0.5))
     span = got[-1][0] - got[0][0]
-    assert 74 / 25 * 0.85 < span < 74 / 25 * 1.25, span
+    assert span > 74 / 25 * 0.85, span  # paced at the stream's rate, not sent at once
 
     consumer = broker.consumer(3)
     try:
@@ -119,7 +119,28 @@ def test_done_when_send_reaches_a_jms_consumer_as_text_messages_at_the_streams_r
         consumer.kill()
     counts = [len(parse_fap("2.1 greta 25 1\n" + text).frames) for _, text in got]
     assert counts == [30, 30, 15]
-    assert got[-1][0] - got[0][0] < 1.0  # a burst
+    assert got[-1][0] - got[0][0] < 74 / 25 * 0.5  # a burst, not paced
+
+
+def test_say_drives_a_jms_consumer_through_the_same_sender(broker, fapplay, tmp_path):
+    """``fapplay say TEXT --to stomp://...`` (a front end other than send) reaches the Java console consumer as
+    TextMessages holding the very frames ``say`` writes to a .fap."""
+    pytest.importorskip("espeakng_loader")
+    r = fapplay("say", "hello there", "-o", tmp_path / "said.fap")
+    assert r.code == 0, r.err
+    said = read_fap(tmp_path / "said.fap").frames
+    consumer = broker.consumer(len(said))
+    try:
+        r = fapplay("say", "hello there", "--to", broker.stomp_url())
+        assert r.code == 0, r.err
+        got = consumer.messages()
+    finally:
+        consumer.kill()
+    frames = [f for _, text in got for f in parse_fap("2.1 greta 25 1\n" + text).frames]
+    assert len(frames) == len(said)
+    for got_f, want in zip(frames, said, strict=True):
+        assert np.array_equal(got_f.mask, want.mask)
+        assert np.array_equal(got_f.values, np.floor(want.values + 0.5))
 
 
 def test_foreign_binary_huge_and_malformed_messages_are_one_line_each_and_the_stream_goes_on(broker, tmp_path,

@@ -144,7 +144,7 @@ def compiled(load_only: bool):
 
     with _lock:
         if _dispatcher is None:
-            _dispatcher = njit(cache=True, nogil=True)(_loop)  # nogil: blended beside the GL calls
+            _dispatcher = njit(cache=True)(_loop)
         if load_only:
             if not all(load_overload(_dispatcher, sig) for sig in SIGNATURES):
                 return None

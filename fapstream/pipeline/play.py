@@ -151,10 +151,11 @@ def run_prepared(prepared: Prepared, output: str | None, progress=None, t0: floa
             os.remove(mpath)
     with terminate_raises(), temporary_run_folder("play") as tmp:
         workers = handler.workers(output, n, opts.workers) if handler is not None else 0
-        # the solve runs in a thread beside the render (its kernels release the GIL, so it overlaps the renderer's
-        # start-up and frames); only render processes load the bank from a file, this process has it
-        overlap = workers >= 1
-        stream = prepared.new_stream(tmp, shared=overlap, bank_file=workers > 1)
+        # only render processes load the bank from a file; this process has it. The solve overlaps the render
+        # only when render processes start: in one process a solve thread competes with the renderer's own
+        # start-up for the interpreter, which measured slower than solving first (scripts/bench_play.py)
+        overlap = workers > 1
+        stream = prepared.new_stream(tmp, shared=overlap, bank_file=overlap)
         solving = _Solving(prepared, stream, report("solve"))
         if overlap:
             solving.start()

@@ -24,9 +24,8 @@ import shutil
 import signal
 import time
 import traceback
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Callable, Iterator, Protocol, runtime_checkable
+from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -165,28 +164,10 @@ def _render_serial(source, faces, neutral, face_part, part_names, settings, targ
 
     with open_writer(target, rate, settings.size, frames=len(source)) as writer:
         with Renderer(faces, neutral, face_part, part_names, settings, frame_vertices) as renderer:
-            for i, positions in enumerate(prefetched(source, len(source)), 1):
-                writer.append(renderer.render(positions))
+            for i in range(len(source)):
+                writer.append(renderer.render(source.positions(i)))
                 if progress is not None:
-                    progress(i)
-
-
-def prefetched(source: FrameSource, n: int) -> Iterator[np.ndarray]:
-    """``source.positions(i)`` for i = 0..n-1, each built in a helper thread while the frame before it renders:
-    the blend (compiled without the GIL, or numpy's large array operations) runs beside the GL calls, which
-    release the GIL too. Every call of ``source.positions`` is made in that one thread, one frame ahead."""
-    if n <= 0:
-        return
-    with ThreadPoolExecutor(1, thread_name_prefix="fapstream-frames") as pool:
-        ahead = pool.submit(source.positions, 0)
-        try:
-            for i in range(n):
-                positions = ahead.result()
-                if i + 1 < n:
-                    ahead = pool.submit(source.positions, i + 1)
-                yield positions
-        finally:
-            ahead.cancel()
+                    progress(i + 1)
 
 
 # -------------------------------------------------------------------------------------------- parallel

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _chol_solve(Q, idx, n, L, b, x):
     """Solve Q[idx, idx] x = b for the first n indices by Cholesky, in the given buffers (no allocation)."""
     for i in range(n):
@@ -44,7 +44,7 @@ def _chol_solve(Q, idx, n, L, b, x):
         x[i] = s / L[i, i]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def box_qp(Q, c, w, wmax, iters, tol):
     """Minimise w Q w - 2 c w over 0 <= w <= wmax, in place from the start point w (Q positive definite).
 
@@ -112,7 +112,7 @@ def box_qp(Q, c, w, wmax, iters, tol):
     return iters
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def fitness(F, T, tnorm, valid):
     """Mean cos(angle) between target and candidate FP motion over the valid FPs (F, T: (P, 3); tnorm, valid: (P,))."""
     s = 0.0
@@ -128,7 +128,7 @@ def fitness(F, T, tnorm, valid):
     return s / n if n > 0 else 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def length_sum(F, insub):
     """Sum of the FP motion lengths |F[p]| over the FPs with insub[p] != 0 (F: (P, 3), insub: (P,))."""
     s = 0.0
@@ -138,7 +138,7 @@ def length_sum(F, insub):
     return s
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def pick3(u, n):
     """Three distinct indices in [0, n) from three uniforms u (3,) (the same choices in every implementation)."""
     i = min(int(u[0] * n), n - 1)
@@ -154,7 +154,7 @@ def pick3(u, n):
     return i, j, k
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
     """Run the paper's GA for each region in place.
 
@@ -216,7 +216,7 @@ def paper_ga_kernel(W, F, sizes, T, tnorm, valid, insub, tlen, u, wcap, hist):
     return best, best_fit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _energy(Q, c, e0, w):
     """w Q w - 2 c w + e0 for Q (K, K), c (K,), w (K,), skipping the zero weights."""
     K = w.shape[0]
@@ -231,7 +231,7 @@ def _energy(Q, c, e0, w):
     return e
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def _rescale_energy(Q, c, e0, w, wmax):
     """Scale w (K,) in place to its least-squares-optimal length within [0, wmax]; return its energy.
 
@@ -263,7 +263,7 @@ def _rescale_energy(Q, c, e0, w, wmax):
     return s * s * wqw - 2.0 * s * cw + e0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True)
 def ga_kernel(Q, c, e0, elites, n_elites, reseed, u, alpha, mut, wmax, sweeps, hist, keep):
     """Run the recommended GA per region; returns best weights (R, K) and energies (R,).
 
