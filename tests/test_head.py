@@ -12,6 +12,7 @@ from fapstream.head import build as head
 from fapstream.head.geometry import mirror_map
 from fapstream.mpeg4.fapu import fapu_from_points
 from fapstream.mpeg4.fdp import FP_IDS, SURFACE_FPS
+from fapstream.util import cache
 
 MX = np.array([-1.0, 1.0, 1.0])
 
@@ -363,6 +364,7 @@ def test_default_recipes_look_plausible_on_the_head(rig):
 
 def test_corrupt_cache_is_rebuilt(tmp_path, monkeypatch, rig):
     monkeypatch.setenv("FAPSTREAM_CACHE", str(tmp_path))
+    monkeypatch.setattr(cache, "PREBUILT_DIR", tmp_path / "no-prebuilt")  # else the package's entry replaces it
     monkeypatch.setattr(head, "_memory", {})
     built = []
 

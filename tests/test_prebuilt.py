@@ -4,6 +4,7 @@ one costs a build, never an error."""
 
 from __future__ import annotations
 
+import json
 import lzma
 import os
 import subprocess
@@ -71,11 +72,21 @@ def test_prebuilt_head_and_bank_are_what_a_build_gives(tmp_path, monkeypatch):
     with np.load(unpacked) as a, np.load(tmp_path / "built.npz") as b:
         assert sorted(names) == sorted(b.files)
         for name in names:
-            if a[name].dtype.kind == "f":
+            if name == "json":  # the recipes' path is where they were read (a prebuilt bank: another checkout)
+                meta_a, meta_b = (json.loads(str(z[name])) for z in (a, b))
+                assert Path(meta_a["meta"].pop("recipes")).name == Path(meta_b["meta"].pop("recipes")).name
+                assert meta_a == meta_b
+            elif a[name].dtype.kind == "f":
                 np.testing.assert_allclose(a[name], b[name], rtol=1e-5, atol=1e-6, err_msg=name)
             else:
                 assert np.array_equal(a[name], b[name]), name
     assert shipped.labels == built.labels
+    # loaded as a bank word, the unpacked bank names this checkout's recipes
+    sources._built_bank.cache_clear()
+    try:
+        assert sources.load_bank("default").meta["recipes"] == rec.source
+    finally:
+        sources._built_bank.cache_clear()
 
 
 class _Toy:

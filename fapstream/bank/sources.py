@@ -210,11 +210,15 @@ def _built_bank(rig_spec: str, recipes: str) -> Bank:
     rig = load_rig(rig_spec)
     bank = cached(BANK_CACHE_KIND, bank_cache_key(rig, rec), lambda: build_bank(rig, rec),
                   lambda bank, tmp: bank.save(tmp), Bank.load)
-    # the key leaves out where the rig was read from (the same files elsewhere make the same bank), so a cached
-    # bank may name another copy: it says where this one was read from
-    rig_meta = bank.meta.get("rig_meta") if isinstance(bank.meta, dict) else None
-    if isinstance(rig_meta, dict):
-        rig_meta.update({k: rig.meta[k] for k in PROVENANCE_KEYS if k in rig.meta})
+    # the key leaves out where the rig and the recipes were read from (the same files elsewhere make the same bank;
+    # a prebuilt bank was made in another checkout), so a cached bank may name another copy: it says where this
+    # one was read from
+    if isinstance(bank.meta, dict):
+        rig_meta = bank.meta.get("rig_meta")
+        if isinstance(rig_meta, dict):
+            rig_meta.update({k: rig.meta[k] for k in PROVENANCE_KEYS if k in rig.meta})
+        if rec != RIG and "recipes" in bank.meta:
+            bank.meta["recipes"] = rec.source
     return bank
 
 
