@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_cache import Text  # the toy cache entry of the cache helper's own tests
 
 from fapstream.bank import sources
 from fapstream.bank.bank import Bank, build_bank
@@ -89,29 +90,6 @@ def test_prebuilt_head_and_bank_are_what_a_build_gives(tmp_path, monkeypatch):
         sources._built_bank.cache_clear()
 
 
-class _Toy:
-    def __init__(self):
-        self.builds = 0
-
-    def build(self) -> str:
-        self.builds += 1
-        return "built"
-
-    @staticmethod
-    def save(value: str, path: str) -> None:
-        Path(path).write_text("ok:" + value)
-
-    @staticmethod
-    def load(path: Path) -> str:
-        text = path.read_text()
-        if not text.startswith("ok:"):
-            raise ValueError("not a cache file")
-        return text[3:]
-
-    def run(self) -> str:
-        return cache.cached("toy", "k1", self.build, self.save, self.load, suffix=".txt")
-
-
 @pytest.fixture
 def toy_prebuilt(tmp_path, monkeypatch) -> Path:
     """An empty cache and an empty prebuilt folder of one's own."""
@@ -123,7 +101,7 @@ def toy_prebuilt(tmp_path, monkeypatch) -> Path:
 
 def test_a_prebuilt_entry_is_unpacked_instead_of_built(toy_prebuilt, tmp_path):
     cache.prebuilt_file("toy", "k1", ".txt").write_bytes(lzma.compress(b"ok:shipped"))
-    toy = _Toy()
+    toy = Text()
     assert toy.run() == "shipped"
     assert toy.builds == 0
     assert (tmp_path / "cache" / "toy-k1.txt").read_text() == "ok:shipped"  # in the cache from now on
@@ -132,7 +110,7 @@ def test_a_prebuilt_entry_is_unpacked_instead_of_built(toy_prebuilt, tmp_path):
 @pytest.mark.parametrize("content", [b"not xz at all", lzma.compress(b"garbage"), b""], ids=["not-xz", "bad", "empty"])
 def test_a_bad_prebuilt_entry_costs_a_build_not_an_error(toy_prebuilt, tmp_path, content):
     cache.prebuilt_file("toy", "k1", ".txt").write_bytes(content)
-    toy = _Toy()
+    toy = Text()
     assert toy.run() == "built"
     assert toy.builds == 1
     assert (tmp_path / "cache" / "toy-k1.txt").read_text() == "ok:built"
